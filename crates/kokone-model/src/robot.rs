@@ -1,0 +1,246 @@
+//! The validated robot ([`Robot`]) and forward kinematics.
+
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+use crate::description::{DhRow, JointSpec, LEG_JOINTS, LegSpec, RobotDescription};
+use crate::error::ModelError;
+use crate::frames::{self, MassFrame, Side};
+
+/// Joint values of one leg, hip to ankle.
+pub type LegJoints = [f64; LEG_JOINTS];
+
+/// One DH row with its twist's sine and cosine precomputed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct DhConst {
+    pub(crate) d_m: f64,
+    pub(crate) a_m: f64,
+    pub(crate) cos_alpha: f64,
+    pub(crate) sin_alpha: f64,
+}
+
+impl DhConst {
+    fn new(row: &DhRow) -> Self {
+        let (sin_alpha, cos_alpha) = row.alpha_rad.sin_cos();
+        // Exact zeros for the right angles the thesis uses, so that FK is exact where it can be.
+        let snap = |v: f64| if v.abs() < 1e-15 { 0.0 } else { v };
+        DhConst { d_m: row.d_m, a_m: row.a_m, cos_alpha: snap(cos_alpha), sin_alpha: snap(sin_alpha) }
+    }
+
+    /// `A = Rot(z,θ)·Trans(z,d)·Trans(x,a)·Rot(x,α)` as rotation and translation.
+    #[inline(always)]
+    pub(crate) fn transform(&self, theta_rad: f64) -> (Matrix3<f64>, Vector3<f64>) {
+        // libm's sincos computes both in one argument reduction: about half of `f64::sin_cos`.
+        let (st, ct) = libm::sincos(theta_rad);
+        self.transform_sc(st, ct)
+    }
+
+    #[inline(always)]
+    fn transform_sc(&self, st: f64, ct: f64) -> (Matrix3<f64>, Vector3<f64>) {
+        let (ca, sa) = (self.cos_alpha, self.sin_alpha);
+        let r = Matrix3::new(
+            ct,
+            -st * ca,
+            st * sa, //
+            st,
+            ct * ca,
+            -ct * sa, //
+            0.0,
+            sa,
+            ca,
+        );
+        (r, Vector3::new(self.a_m * ct, self.a_m * st, self.d_m))
+    }
+}
+
+/// One leg of a validated robot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Leg {
+    /// Which leg.
+    pub side: Side,
+    /// The six joints with their ranges.
+    pub joints: [JointSpec; LEG_JOINTS],
+    /// The DH rows as in the description.
+    pub dh: [DhRow; LEG_JOINTS],
+    pub(crate) rows: [DhConst; LEG_JOINTS],
+    /// Origin of the DH base in the hip DH frame (the thesis' `A_td`/`A_ti` translation).
+    pub(crate) base_in_hip_dh_m: Vector3<f64>,
+}
+
+impl Leg {
+    fn new(side: Side, spec: &LegSpec) -> Self {
+        let joints: [JointSpec; LEG_JOINTS] = std::array::from_fn(|i| spec.joints[i].clone());
+        let dh: [DhRow; LEG_JOINTS] = std::array::from_fn(|i| spec.dh[i]);
+        let rows = std::array::from_fn(|i| DhConst::new(&dh[i]));
+        let base_in_hip_dh_m = frames::body_from_dh().inverse() * frames::vec3(spec.base_in_hip_m);
+        Leg { side, joints, dh, rows, base_in_hip_dh_m }
+    }
+
+    /// The neutral (standing) joint values.
+    pub fn neutral(&self) -> LegJoints {
+        std::array::from_fn(|i| self.joints[i].neutral_rad)
+    }
+
+    /// Checks that every joint lies inside its range.
+    pub fn check_range(&self, q: &LegJoints) -> Result<(), ModelError> {
+        for (joint, &angle_rad) in self.joints.iter().zip(q) {
+            if !joint.contains(angle_rad) {
+                return Err(ModelError::JointOutOfRange {
+                    joint: joint.name.clone(),
+                    angle_rad,
+                    min_rad: joint.min_rad,
+                    max_rad: joint.max_rad,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The thesis' `⁰A₆`: DH frame 6 in the leg's DH base frame, as rotation and translation (m).
+    ///
+    /// This is the hot loop of the genetic algorithm: no allocation, six `sincos`, and each DH
+    /// step applied to the frame's axes directly (24 multiplications instead of a 3×3 product).
+    #[inline]
+    pub fn base_from_link6_dh(&self, q: &LegJoints) -> (Matrix3<f64>, Vector3<f64>) {
+        let mut x = Vector3::x();
+        let mut y = Vector3::y();
+        let mut z = Vector3::z();
+        let mut p = Vector3::zeros();
+        for (row, &theta) in self.rows.iter().zip(q) {
+            let (st, ct) = libm::sincos(theta);
+            // Rot(z,θ): the x and y axes turn about z.
+            let x_new = x * ct + y * st;
+            let u = y * ct - x * st;
+            // Trans(z,d)·Trans(x,a): the origin moves along the old z and the new x.
+            p += z * row.d_m + x_new * row.a_m;
+            // Rot(x,α): the y and z axes turn about the new x.
+            let (ca, sa) = (row.cos_alpha, row.sin_alpha);
+            let z_new = z * ca - u * sa;
+            y = u * ca + z * sa;
+            z = z_new;
+            x = x_new;
+        }
+        (Matrix3::from_columns(&[x, y, z]), p)
+    }
+
+    /// The thesis' `A_C` (`A_CD` right, `A_CI` left): DH frame 6 in the hip DH frame (m).
+    #[inline]
+    pub fn foot_in_hip_dh(&self, q: &LegJoints) -> (Matrix3<f64>, Vector3<f64>) {
+        let (r, p) = self.base_from_link6_dh(q);
+        (r, p + self.base_in_hip_dh_m)
+    }
+
+    /// The foot frame in the hip frame, both in body convention (x forward, y left, z up).
+    pub fn hip_from_foot(&self, q: &LegJoints) -> Isometry3<f64> {
+        let (r, p) = self.foot_in_hip_dh(q);
+        frames::dh_pose_to_body(&iso(&r, &p))
+    }
+
+    /// Every frame of the leg in the hip frame: the DH base, DH links 1–6 and the foot.
+    pub fn frames(&self, q: &LegJoints) -> LegFrames {
+        let hip_from_base = Isometry3::from_parts(
+            Translation3::from(frames::body_from_dh() * self.base_in_hip_dh_m),
+            frames::body_from_dh_quat(),
+        );
+        let mut r = Matrix3::identity();
+        let mut p = Vector3::zeros();
+        let hip_from_links = std::array::from_fn(|i| {
+            let (ri, pi) = self.rows[i].transform(q[i]);
+            p += r * pi;
+            r *= ri;
+            hip_from_base * iso(&r, &p)
+        });
+        let hip_from_foot = hip_from_links[LEG_JOINTS - 1]
+            * Isometry3::from_parts(Translation3::identity(), frames::body_from_dh_quat().inverse());
+        LegFrames { hip_from_base, hip_from_links, hip_from_foot }
+    }
+}
+
+/// Every frame of one leg, in the hip frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LegFrames {
+    /// The DH base frame (thesis orientation).
+    pub hip_from_base: Isometry3<f64>,
+    /// DH link frames 1..=6 (index 0 is link 1).
+    pub hip_from_links: [Isometry3<f64>; LEG_JOINTS],
+    /// The foot frame (body convention, origin at the sole point).
+    pub hip_from_foot: Isometry3<f64>,
+}
+
+pub(crate) fn iso(r: &Matrix3<f64>, p: &Vector3<f64>) -> Isometry3<f64> {
+    // A product of exact rotations: the closed-form conversion, not the iterative projection.
+    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
+    Isometry3::from_parts(Translation3::from(*p), rotation)
+}
+
+/// A validated robot description, ready for kinematics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Robot {
+    description: RobotDescription,
+    right: Leg,
+    left: Leg,
+}
+
+impl Robot {
+    /// Builds a robot from a description, validating it.
+    pub fn new(description: RobotDescription) -> Result<Self, ModelError> {
+        description.validate()?;
+        let right = Leg::new(Side::Right, &description.legs.right);
+        let left = Leg::new(Side::Left, &description.legs.left);
+        Ok(Robot { description, right, left })
+    }
+
+    /// Parses, validates and builds.
+    pub fn from_json_str(json: &str) -> Result<Self, ModelError> {
+        Self::new(RobotDescription::from_json_str(json)?)
+    }
+
+    /// The thesis' Kokone.
+    pub fn kokone() -> Self {
+        Self::new(RobotDescription::kokone()).unwrap_or_else(|e| unreachable!("built-in description: {e}"))
+    }
+
+    /// The description this robot was built from.
+    pub fn description(&self) -> &RobotDescription {
+        &self.description
+    }
+
+    /// One leg.
+    pub fn leg(&self, side: Side) -> &Leg {
+        match side {
+            Side::Right => &self.right,
+            Side::Left => &self.left,
+        }
+    }
+
+    /// Height of the hip above flat feet in the neutral stance (Kokone: 0.218 m).
+    pub fn neutral_hip_height_m(&self) -> f64 {
+        let leg = self.leg(Side::Right);
+        -leg.hip_from_foot(&leg.neutral()).translation.z
+    }
+
+    /// The standing hip: upright, `neutral_hip_height_m` above the world origin.
+    pub fn standing_world_from_hip(&self) -> Isometry3<f64> {
+        Isometry3::translation(0.0, 0.0, self.neutral_hip_height_m())
+    }
+
+    /// Centre of mass in the hip frame for the given leg joints (arms and head at neutral).
+    pub fn centre_of_mass_in_hip(&self, right: &LegJoints, left: &LegJoints) -> Vector3<f64> {
+        let right_frames = self.right.frames(right);
+        let left_frames = self.left.frames(left);
+        let mut weighted = Vector3::zeros();
+        let mut total_kg = 0.0;
+        for link in &self.description.mass.links {
+            let com = frames::vec3(link.com_m);
+            let com_in_hip = match MassFrame::parse(&link.frame) {
+                Some(MassFrame::Hip) | None => com,
+                Some(MassFrame::LegLink { side, link }) => {
+                    let f = if side == Side::Right { &right_frames } else { &left_frames };
+                    f.hip_from_links[link - 1].transform_point(&com.into()).coords
+                }
+            };
+            weighted += com_in_hip * link.mass_kg;
+            total_kg += link.mass_kg;
+        }
+        weighted / total_kg
+    }
+}

@@ -1,0 +1,265 @@
+//! `kokone fk`, `kokone ik` and robot loading.
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use kokone_model::frames::{self, PoseJson};
+use kokone_model::{Leg, LegJoints, Robot, Side};
+use nalgebra::Isometry3;
+use serde::Serialize;
+
+use crate::pose_arg::{JointsDegArg, PoseArg};
+
+/// Loads `--robot FILE` or the built-in Kokone.
+pub fn load_robot(path: Option<&Path>) -> anyhow::Result<Robot> {
+    let Some(path) = path else { return Ok(Robot::kokone()) };
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read robot description {}", path.display()))?;
+    Robot::from_json_str(&text).with_context(|| format!("{} is not a valid robot description", path.display()))
+}
+
+/// Prints a value as pretty JSON on stdout.
+pub fn print_json<T: Serialize>(value: &T) -> anyhow::Result<ExitCode> {
+    let text = serde_json::to_string_pretty(value)?;
+    #[allow(clippy::print_stdout, reason = "the binary's output")]
+    {
+        println!("{text}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LegArg {
+    Right,
+    Left,
+}
+
+impl From<LegArg> for Side {
+    fn from(leg: LegArg) -> Side {
+        match leg {
+            LegArg::Right => Side::Right,
+            LegArg::Left => Side::Left,
+        }
+    }
+}
+
+/// Forward kinematics of one leg.
+///
+/// Prints the foot in the hip frame (`foot_in_hip`), the hip and the foot in the world frame,
+/// every DH link frame in the hip frame, and the thesis' `A_CD`/`A_CI` matrix in centimetres.
+#[derive(Debug, Args)]
+pub struct FkArgs {
+    /// Which leg.
+    #[arg(long, value_enum)]
+    leg: LegArg,
+    /// Joint angles in degrees, hip to ankle: hip roll, hip yaw, hip pitch, knee, ankle pitch,
+    /// ankle roll (Kokone stands at 90,90,90,0,0,0).
+    #[arg(long, value_name = "A,B,C,D,E,F", allow_hyphen_values = true)]
+    joints_deg: JointsDegArg,
+    /// The hip in the world frame: X,Y,Z metres [,ROLL,PITCH,YAW degrees]. Default: upright at
+    /// the standing height (Kokone: 0,0,0.218).
+    #[arg(long, value_name = "POSE", allow_hyphen_values = true)]
+    hip_in_world: Option<PoseArg>,
+}
+
+#[derive(Debug, Serialize)]
+struct JointJson {
+    name: String,
+    angle_rad: f64,
+    angle_deg: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct FrameJson {
+    name: String,
+    parent: &'static str,
+    #[serde(flatten)]
+    pose: PoseOut,
+}
+
+#[derive(Debug, Serialize)]
+struct PoseOut {
+    #[serde(flatten)]
+    pose: PoseJson,
+    rpy_deg: [f64; 3],
+}
+
+impl From<&Isometry3<f64>> for PoseOut {
+    fn from(pose: &Isometry3<f64>) -> Self {
+        let (r, p, y) = pose.rotation.euler_angles();
+        PoseOut { pose: pose.into(), rpy_deg: [r.to_degrees(), p.to_degrees(), y.to_degrees()] }
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct FkOut {
+    leg: Side,
+    joints: Vec<JointJson>,
+    /// Names of the joints outside their range (FK is computed anyway).
+    out_of_range: Vec<String>,
+    foot_in_hip: PoseOut,
+    world_from_hip: PoseOut,
+    foot_in_world: PoseOut,
+    frames_in_hip: Vec<FrameJson>,
+    /// The thesis' A_CD (right) or A_CI (left): DH frame 6 in the hip DH frame, centimetres.
+    thesis_a_c_cm: [[f64; 4]; 4],
+}
+
+fn joints_json(leg: &Leg, q: &LegJoints) -> Vec<JointJson> {
+    leg.joints
+        .iter()
+        .zip(q)
+        .map(|(j, &angle_rad)| JointJson { name: j.name.clone(), angle_rad, angle_deg: angle_rad.to_degrees() })
+        .collect()
+}
+
+pub fn fk(robot: &Robot, args: &FkArgs) -> anyhow::Result<ExitCode> {
+    let side = Side::from(args.leg);
+    let leg = robot.leg(side);
+    let q: LegJoints = args.joints_deg.0.map(f64::to_radians);
+    let world_from_hip = args.hip_in_world.map_or_else(|| robot.standing_world_from_hip(), |p| p.0);
+    let leg_frames = leg.frames(&q);
+    let mut frames_in_hip = vec![FrameJson {
+        name: frames::leg_base_frame(side),
+        parent: frames::HIP,
+        pose: (&leg_frames.hip_from_base).into(),
+    }];
+    for (i, link) in leg_frames.hip_from_links.iter().enumerate() {
+        frames_in_hip.push(FrameJson {
+            name: frames::leg_link_frame(side, i + 1),
+            parent: frames::HIP,
+            pose: link.into(),
+        });
+    }
+    frames_in_hip.push(FrameJson {
+        name: frames::foot_frame(side),
+        parent: frames::HIP,
+        pose: (&leg_frames.hip_from_foot).into(),
+    });
+    let (r, p) = leg.foot_in_hip_dh(&q);
+    let mut a_c = [[0.0; 4]; 4];
+    for (row, out) in a_c.iter_mut().enumerate().take(3) {
+        for (col, v) in out.iter_mut().enumerate().take(3) {
+            *v = r[(row, col)];
+        }
+        out[3] = p[row] * 100.0;
+    }
+    a_c[3][3] = 1.0;
+    let hip_from_foot = leg.hip_from_foot(&q);
+    print_json(&FkOut {
+        leg: side,
+        joints: joints_json(leg, &q),
+        out_of_range: leg
+            .joints
+            .iter()
+            .zip(&q)
+            .filter(|(j, a)| !j.contains(**a))
+            .map(|(j, _)| j.name.clone())
+            .collect(),
+        foot_in_hip: (&hip_from_foot).into(),
+        world_from_hip: (&world_from_hip).into(),
+        foot_in_world: (&(world_from_hip * hip_from_foot)).into(),
+        frames_in_hip,
+        thesis_a_c_cm: a_c,
+    })
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SolverArg {
+    /// Closed form: exact, about a microsecond, every solution inside the joint ranges.
+    Analytic,
+}
+
+/// Inverse kinematics of one leg.
+///
+/// Give the foot either in the hip frame (`--foot-in-hip`) or in the world frame
+/// (`--foot-in-world`, with `--hip-in-world`). Prints the joint solution nearest the reference
+/// (default: the neutral stance), every in-range solution, and the forward-kinematics residual.
+#[derive(Debug, Args)]
+pub struct IkArgs {
+    /// Which leg.
+    #[arg(long, value_enum)]
+    leg: LegArg,
+    /// The foot in the hip frame: X,Y,Z metres [,ROLL,PITCH,YAW degrees]. Kokone's right foot
+    /// stands at 0,-0.0225,-0.218.
+    #[arg(
+        long,
+        value_name = "POSE",
+        allow_hyphen_values = true,
+        conflicts_with = "foot_in_world",
+        required_unless_present = "foot_in_world"
+    )]
+    foot_in_hip: Option<PoseArg>,
+    /// The foot in the world frame: X,Y,Z metres [,ROLL,PITCH,YAW degrees].
+    #[arg(long, value_name = "POSE", allow_hyphen_values = true)]
+    foot_in_world: Option<PoseArg>,
+    /// The hip in the world frame, with --foot-in-world. Default: upright at standing height.
+    #[arg(long, value_name = "POSE", allow_hyphen_values = true, requires = "foot_in_world")]
+    hip_in_world: Option<PoseArg>,
+    /// Reference joints in degrees: the nearest solution is chosen. Default: the neutral stance.
+    #[arg(long, value_name = "A,B,C,D,E,F", allow_hyphen_values = true)]
+    reference_deg: Option<JointsDegArg>,
+    /// Which solver.
+    #[arg(long, value_enum, default_value = "analytic")]
+    solver: SolverArg,
+}
+
+#[derive(Debug, Serialize)]
+struct IkOut {
+    leg: Side,
+    solver: &'static str,
+    foot_in_hip: PoseOut,
+    joints: Vec<JointJson>,
+    joints_deg: [f64; 6],
+    /// Every in-range solution, degrees.
+    all_solutions_deg: Vec<[f64; 6]>,
+    /// Forward kinematics of the chosen joints against the target.
+    position_error_m: f64,
+    orientation_error_rad: f64,
+}
+
+pub fn ik(robot: &Robot, args: &IkArgs) -> anyhow::Result<ExitCode> {
+    let side = Side::from(args.leg);
+    let leg = robot.leg(side);
+    let hip_from_foot = match (args.foot_in_hip, args.foot_in_world) {
+        (Some(p), _) => p.0,
+        (None, Some(foot)) => {
+            let world_from_hip = args.hip_in_world.map_or_else(|| robot.standing_world_from_hip(), |p| p.0);
+            world_from_hip.inverse() * foot.0
+        }
+        (None, None) => anyhow::bail!("give the foot pose with --foot-in-hip or --foot-in-world"),
+    };
+    let reference = args.reference_deg.map_or_else(|| leg.neutral(), |r| r.0.map(f64::to_radians));
+    let solutions = match args.solver {
+        SolverArg::Analytic => leg.ik_all(&hip_from_foot),
+    }
+    .with_context(|| format!("no {side}-leg solution for the foot at {}", describe(&hip_from_foot)))?;
+    let q = solutions.nearest(&reference).context("the solver returned no solution")?;
+    let (position_error_m, orientation_error_rad) = frames::pose_error(&leg.hip_from_foot(&q), &hip_from_foot);
+    print_json(&IkOut {
+        leg: side,
+        solver: "analytic",
+        foot_in_hip: (&hip_from_foot).into(),
+        joints: joints_json(leg, &q),
+        joints_deg: q.map(f64::to_degrees),
+        all_solutions_deg: solutions.as_slice().iter().map(|s| s.map(f64::to_degrees)).collect(),
+        position_error_m,
+        orientation_error_rad,
+    })
+}
+
+fn describe(pose: &Isometry3<f64>) -> String {
+    let t = pose.translation.vector;
+    let (r, p, y) = pose.rotation.euler_angles();
+    format!(
+        "({:.4}, {:.4}, {:.4}) m, roll/pitch/yaw ({:.1}, {:.1}, {:.1})° in the hip frame",
+        t.x,
+        t.y,
+        t.z,
+        r.to_degrees(),
+        p.to_degrees(),
+        y.to_degrees()
+    )
+}

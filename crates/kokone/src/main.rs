@@ -1,0 +1,63 @@
+//! `kokone`: the command line of the Kokone control and record/replay stack.
+//!
+//! The only place with stdout, files, exit codes and `anyhow`; every subcommand parses its
+//! flags, calls the library crates and prints JSON or a summary.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod kinematics;
+mod pose_arg;
+
+/// Kokone: kinematics, genetic-algorithm IK, SSC-32 control and MCAP recording for a small
+/// humanoid (the 2009 thesis robot by default).
+///
+/// Frames: `world` and `hip` are x forward, y left, z up. An identity hip orientation is an
+/// upright hip; an identity foot orientation is a flat foot pointing forward. Units: metres and
+/// degrees on the command line, metres and radians in JSON output (with `_deg` copies).
+#[derive(Debug, Parser)]
+#[command(name = "kokone", version, about, long_about)]
+struct Cli {
+    /// Robot description JSON (see schemas/robot-description.schema.json); default: the
+    /// built-in Kokone of the thesis.
+    #[arg(long, global = true, value_name = "FILE")]
+    robot: Option<PathBuf>,
+
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Forward kinematics of one leg: every link frame and the foot, in the hip and world frames.
+    Fk(kinematics::FkArgs),
+    /// Inverse kinematics of one leg: the joints that put the foot at a pose.
+    Ik(kinematics::IkArgs),
+    /// Print the robot description in use (JSON).
+    Robot,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(code) => code,
+        Err(error) => {
+            #[allow(clippy::print_stderr, reason = "the binary reports errors on stderr")]
+            {
+                eprintln!("kokone: error: {error:#}");
+            }
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    let robot = kinematics::load_robot(cli.robot.as_deref())?;
+    match cli.command {
+        Command::Fk(args) => kinematics::fk(&robot, &args),
+        Command::Ik(args) => kinematics::ik(&robot, &args),
+        Command::Robot => kinematics::print_json(robot.description()),
+    }
+}

@@ -1,0 +1,72 @@
+//! End-to-end tests of the `kokone` binary: real process, real flags, real exit codes.
+
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn kokone(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_kokone")).args(args).output().expect("run kokone")
+}
+
+fn json_ok(args: &[&str]) -> Value {
+    let out = kokone(args);
+    assert!(out.status.success(), "kokone {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}
+
+/// A refusal: non-zero exit, one line on stderr containing `needle`, nothing on stdout.
+fn refused(args: &[&str], needle: &str) {
+    let out = kokone(args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "kokone {args:?} must fail");
+    assert!(out.stdout.is_empty(), "kokone {args:?} printed {:?}", String::from_utf8_lossy(&out.stdout));
+    assert!(stderr.contains(needle), "stderr {stderr:?} should contain {needle:?}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn fk_reproduces_the_thesis_example_3_in_world_and_thesis_matrices() {
+    let v = json_ok(&["fk", "--leg", "right", "--joints-deg", "90,90,134,-64,20,0", "--hip-in-world", "0,0,0.208"]);
+    let p = &v["foot_in_world"]["position"];
+    for (axis, want_cm) in [("x", 2.1511), ("y", -2.25), ("z", 1.0799)] {
+        assert!((p[axis].as_f64().unwrap() * 100.0 - want_cm).abs() < 1e-4, "{axis}: {p}");
+    }
+    let a_c = &v["thesis_a_c_cm"];
+    assert!((a_c[0][3].as_f64().unwrap() - -19.7201).abs() < 1e-4);
+    assert!((a_c[2][3].as_f64().unwrap() - 2.1511).abs() < 1e-4);
+    assert_eq!(v["frames_in_hip"].as_array().unwrap().len(), 8, "base, 6 links, foot");
+    assert!(v["out_of_range"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn ik_of_the_fk_output_gives_back_the_joints() {
+    let v = json_ok(&["ik", "--leg", "left", "--foot-in-world", "0,0.0225,-0.000302", "--hip-in-world", "0,0,0.208"]);
+    let q: Vec<f64> = v["joints_deg"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    for (got, want) in q.iter().zip([90.0, 90.0, 113.0, -46.0, 23.0, 0.0]) {
+        assert!((got - want).abs() < 0.01, "{q:?}");
+    }
+    assert!(v["position_error_m"].as_f64().unwrap() < 1e-12);
+}
+
+#[test]
+fn bad_inputs_are_refused_with_one_clear_line() {
+    refused(&["ik", "--leg", "right", "--foot-in-hip", "0,-0.0225,-0.3"], "82.000 mm outside the leg's reach");
+    refused(&["ik", "--leg", "right", "--foot-in-hip", "0,-0.0225,-0.2,0,0,60"], "right_hip_yaw");
+    refused(&["ik", "--leg", "right", "--foot-in-hip", "0,0"], "expected X,Y,Z");
+    refused(&["ik", "--leg", "middle", "--foot-in-hip", "0,0,0"], "invalid value 'middle'");
+    refused(&["fk", "--leg", "left", "--joints-deg", "90,90,90"], "expected 6 joint angles");
+    refused(&["--robot", "/nonexistent/robot.json", "robot"], "cannot read robot description /nonexistent/robot.json");
+    let dir = std::env::temp_dir().join(format!("kokone-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, r#"{"format":"kokone-robot-description","format_version":1}"#).unwrap();
+    refused(&["--robot", bad.to_str().unwrap(), "robot"], "missing field `name`");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn robot_prints_the_built_in_description() {
+    let v = json_ok(&["robot"]);
+    assert_eq!(v["name"], "kokone");
+    assert_eq!(v["legs"]["right"]["dh"][1]["d_m"], -0.043);
+}
