@@ -70,3 +70,39 @@ fn robot_prints_the_built_in_description() {
     assert_eq!(v["name"], "kokone");
     assert_eq!(v["legs"]["right"]["dh"][1]["d_m"], -0.043);
 }
+
+#[test]
+fn ik_with_the_ga_converges_and_is_deterministic() {
+    let args = ["ik", "--leg", "right", "--solver", "ga", "--seed", "5", "--foot-in-hip", "0.021511,-0.0225,-0.197201"];
+    let a = json_ok(&args);
+    let b = json_ok(&args);
+    assert_eq!(a, b, "same seed, same output");
+    assert_eq!(a["ga"]["converged"], true);
+    assert!(a["ga"]["fitness"].as_f64().unwrap() <= 0.001);
+    let q: Vec<f64> = a["joints_deg"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    for (got, want) in q.iter().zip([90.0, 90.0, 134.0, -64.0, 20.0, 0.0]) {
+        assert!((got - want).abs() < 0.5, "{q:?}");
+    }
+}
+
+#[test]
+fn a_ga_that_does_not_converge_says_so() {
+    let out = kokone(&[
+        "ik",
+        "--leg",
+        "right",
+        "--solver",
+        "ga",
+        "--max-generations",
+        "3",
+        "--max-restarts",
+        "0",
+        "--foot-in-hip",
+        "0.021511,-0.0225,-0.197201",
+    ]);
+    assert!(out.status.success(), "not converging is a result");
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["ga"]["converged"], false);
+    assert_eq!(v["ga"]["generations"], 3);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("did not converge"));
+}

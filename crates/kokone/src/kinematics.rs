@@ -5,6 +5,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use kokone_ga::{GaOptions, GaResult, GenerationReport, RouletteWeight};
 use kokone_model::frames::{self, PoseJson};
 use kokone_model::{Leg, LegJoints, Robot, Side};
 use nalgebra::Isometry3;
@@ -166,10 +168,63 @@ pub fn fk(robot: &Robot, args: &FkArgs) -> anyhow::Result<ExitCode> {
     })
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum SolverArg {
     /// Closed form: exact, about a microsecond, every solution inside the joint ranges.
     Analytic,
+    /// The thesis' genetic algorithm: seeded, converges to fitness ≤ 0.001 (cm-scaled Frobenius).
+    Ga,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RouletteArg {
+    /// Weight 1/fitness.
+    Reciprocal,
+    /// Weight 1/(1 + fitness).
+    ReciprocalOnePlus,
+}
+
+impl From<RouletteArg> for RouletteWeight {
+    fn from(r: RouletteArg) -> Self {
+        match r {
+            RouletteArg::Reciprocal => RouletteWeight::Reciprocal,
+            RouletteArg::ReciprocalOnePlus => RouletteWeight::ReciprocalOnePlus,
+        }
+    }
+}
+
+/// The GA's flags, shared by every command that solves with it.
+#[derive(Debug, Clone, Args)]
+pub struct GaArgs {
+    /// GA seed (same seed, same result, bit for bit).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// GA population size (default: the GA's default).
+    #[arg(long)]
+    pub population: Option<usize>,
+    /// GA generations per run before a restart (thesis: 8000).
+    #[arg(long)]
+    pub max_generations: Option<u32>,
+    /// GA restarts after a run that did not converge (thesis: 5).
+    #[arg(long)]
+    pub max_restarts: Option<u32>,
+    /// Show the GA's progress on stderr.
+    #[arg(long)]
+    pub progress: bool,
+}
+
+impl GaArgs {
+    pub fn options(&self) -> GaOptions {
+        let d = GaOptions::default();
+        GaOptions {
+            seed: self.seed,
+            population_size: self.population.unwrap_or(d.population_size),
+            max_generations: self.max_generations.unwrap_or(d.max_generations),
+            max_restarts: self.max_restarts.unwrap_or(d.max_restarts),
+            ..d
+        }
+    }
 }
 
 /// Inverse kinematics of one leg.
@@ -204,17 +259,23 @@ pub struct IkArgs {
     /// Which solver.
     #[arg(long, value_enum, default_value = "analytic")]
     solver: SolverArg,
+    #[command(flatten)]
+    ga: GaArgs,
 }
 
 #[derive(Debug, Serialize)]
 struct IkOut {
     leg: Side,
-    solver: &'static str,
+    solver: SolverArg,
     foot_in_hip: PoseOut,
     joints: Vec<JointJson>,
     joints_deg: [f64; 6],
-    /// Every in-range solution, degrees.
-    all_solutions_deg: Vec<[f64; 6]>,
+    /// Every in-range solution, degrees (closed form only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    all_solutions_deg: Option<Vec<[f64; 6]>>,
+    /// The GA's result (GA only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    ga: Option<GaResult>,
     /// Forward kinematics of the chosen joints against the target.
     position_error_m: f64,
     orientation_error_rad: f64,
@@ -232,22 +293,77 @@ pub fn ik(robot: &Robot, args: &IkArgs) -> anyhow::Result<ExitCode> {
         (None, None) => anyhow::bail!("give the foot pose with --foot-in-hip or --foot-in-world"),
     };
     let reference = args.reference_deg.map_or_else(|| leg.neutral(), |r| r.0.map(f64::to_radians));
-    let solutions = match args.solver {
-        SolverArg::Analytic => leg.ik_all(&hip_from_foot),
-    }
-    .with_context(|| format!("no {side}-leg solution for the foot at {}", describe(&hip_from_foot)))?;
-    let q = solutions.nearest(&reference).context("the solver returned no solution")?;
+    let (q, all_solutions_deg, ga) = match args.solver {
+        SolverArg::Analytic => {
+            let solutions = leg
+                .ik_all(&hip_from_foot)
+                .with_context(|| format!("no {side}-leg solution for the foot at {}", describe(&hip_from_foot)))?;
+            let q = solutions.nearest(&reference).context("the solver returned no solution")?;
+            (q, Some(solutions.as_slice().iter().map(|s| s.map(f64::to_degrees)).collect()), None)
+        }
+        SolverArg::Ga => {
+            let options = args.ga.options();
+            let progress = GaProgress::new(args.ga.progress, &options);
+            let mut observer = |r: &GenerationReport| progress.update(r);
+            let result = kokone_ga::solve(leg, &hip_from_foot, 0, &options, &mut observer)?;
+            progress.finish();
+            if !result.converged {
+                warn(&format!(
+                    "the GA did not converge: best fitness {:.6} > {} after {} generations and {} restarts; try another --seed or more --max-restarts",
+                    result.fitness, options.target_fitness, result.generations, result.restarts
+                ));
+            }
+            (result.joints_rad, None, Some(result))
+        }
+    };
     let (position_error_m, orientation_error_rad) = frames::pose_error(&leg.hip_from_foot(&q), &hip_from_foot);
     print_json(&IkOut {
         leg: side,
-        solver: "analytic",
+        solver: args.solver,
         foot_in_hip: (&hip_from_foot).into(),
         joints: joints_json(leg, &q),
         joints_deg: q.map(f64::to_degrees),
-        all_solutions_deg: solutions.as_slice().iter().map(|s| s.map(f64::to_degrees)).collect(),
+        all_solutions_deg,
+        ga,
         position_error_m,
         orientation_error_rad,
     })
+}
+
+/// A one-line warning on stderr.
+pub fn warn(message: &str) {
+    #[allow(clippy::print_stderr, reason = "the binary's warnings")]
+    {
+        eprintln!("kokone: warning: {message}");
+    }
+}
+
+/// A progress bar over the GA's generations (hidden unless asked for).
+pub struct GaProgress {
+    bar: ProgressBar,
+}
+
+impl GaProgress {
+    pub fn new(show: bool, options: &GaOptions) -> Self {
+        let total = u64::from(options.max_generations) * u64::from(options.max_restarts + 1);
+        let bar = if show { ProgressBar::new(total) } else { ProgressBar::hidden() };
+        bar.set_style(
+            ProgressStyle::with_template("GA {bar:30} {pos}/{len} generations {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        GaProgress { bar }
+    }
+
+    pub fn update(&self, r: &GenerationReport) {
+        if r.generation % 64 == 0 {
+            self.bar.set_message(format!("leg {} restart {} best {:.6}", r.leg, r.restart, r.best_fitness));
+        }
+        self.bar.inc(1);
+    }
+
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
 }
 
 fn describe(pose: &Isometry3<f64>) -> String {

@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench_ga;
 mod kinematics;
 mod pose_arg;
 
@@ -37,6 +38,15 @@ enum Command {
     Ik(kinematics::IkArgs),
     /// Print the robot description in use (JSON).
     Robot,
+    /// Benchmarks that are experiments (wall-clock figures, not tests).
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchCommand {
+    /// The thesis' GA experiment: 30 positions × 30 runs, without and with restarts.
+    Ga(bench_ga::BenchGaArgs),
 }
 
 fn main() -> ExitCode {
@@ -59,5 +69,6 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Fk(args) => kinematics::fk(&robot, &args),
         Command::Ik(args) => kinematics::ik(&robot, &args),
         Command::Robot => kinematics::print_json(robot.description()),
+        Command::Bench(BenchCommand::Ga(args)) => bench_ga::bench_ga(&robot, &args),
     }
 }

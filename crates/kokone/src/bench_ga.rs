@@ -1,0 +1,177 @@
+//! `kokone bench ga`: the thesis' GA experiment (Tables 4.4 and 4.5), reproduced.
+
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use kokone_ga::{GaOptions, NoObserver, positions};
+use kokone_model::Robot;
+
+use crate::kinematics::RouletteArg;
+
+/// Solves the 30 fixed positions × `--runs` runs, without and then with restarts, and prints the
+/// thesis' table (per position: mean, best, worst, standard deviation of the final fitness), the
+/// convergence rate, generations and wall time per solve, and the closed-form solver's time on
+/// the same poses. Run `i` of position `p` uses seed `--seed + 1000·p + i`.
+#[derive(Debug, Args)]
+pub struct BenchGaArgs {
+    /// Runs per position (thesis: 30).
+    #[arg(long, default_value_t = 30)]
+    runs: u32,
+    /// First seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Population size (default: the GA's default).
+    #[arg(long)]
+    population: Option<usize>,
+    /// Roulette weight of a fitness (default: the GA's default).
+    #[arg(long, value_enum)]
+    roulette: Option<RouletteArg>,
+    /// Only the table with restarts.
+    #[arg(long)]
+    only_restarts: bool,
+    /// Show a progress bar on stderr.
+    #[arg(long)]
+    progress: bool,
+}
+
+struct Solve {
+    fitness: f64,
+    converged: bool,
+    generations: u32,
+    wall: Duration,
+}
+
+pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
+    let positions = positions::thesis_experiment(robot);
+    let mut base = GaOptions::default();
+    if let Some(n) = args.population {
+        base.population_size = n;
+    }
+    if let Some(r) = args.roulette {
+        base.roulette_weight = r.into();
+    }
+    base.validate()?;
+    let variants: &[(&str, u32)] = if args.only_restarts {
+        &[("with restarts (5)", 5)]
+    } else {
+        &[("without restarts", 0), ("with restarts (5)", 5)]
+    };
+    let total = positions.len() as u64 * u64::from(args.runs) * variants.len() as u64;
+    let bar = if args.progress { ProgressBar::new(total) } else { ProgressBar::hidden() };
+    bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} solves, {elapsed} (eta {eta})")?);
+    let mut out = String::new();
+    out += &format!(
+        "GA experiment: {} positions × {} runs, population {}, roulette {:?}, p_c {}, p_m {}, target {}, {} generations max\n\n",
+        positions.len(),
+        args.runs,
+        base.population_size,
+        base.roulette_weight,
+        base.crossover_probability,
+        base.mutation_probability,
+        base.target_fitness,
+        base.max_generations
+    );
+    let mut all_walls = Vec::new();
+    for &(title, restarts) in variants {
+        let options = GaOptions { max_restarts: restarts, ..base };
+        let mut per_position = Vec::new();
+        for p in &positions {
+            let leg = robot.leg(p.leg);
+            let target = p.hip_from_foot();
+            let mut solves = Vec::new();
+            for run in 0..args.runs {
+                let seed = args.seed + 1000 * u64::from(p.number) + u64::from(run);
+                let start = Instant::now();
+                let result = kokone_ga::solve(leg, &target, p.number, &GaOptions { seed, ..options }, &mut NoObserver)?;
+                let wall = start.elapsed();
+                solves.push(Solve {
+                    fitness: result.fitness,
+                    converged: result.converged,
+                    generations: result.generations,
+                    wall,
+                });
+                bar.inc(1);
+            }
+            per_position.push(solves);
+        }
+        out += &table(title, &per_position);
+        all_walls.extend(per_position.iter().flatten().filter(|_| restarts > 0).map(|s| s.wall));
+    }
+    bar.finish_and_clear();
+    // The closed-form solver on the same poses, for the ratio.
+    let repeats = 2000;
+    let mut cf = Vec::new();
+    for p in &positions {
+        let leg = robot.leg(p.leg);
+        let target = p.hip_from_foot();
+        let start = Instant::now();
+        for _ in 0..repeats {
+            std::hint::black_box(leg.ik_nearest(std::hint::black_box(&target), &leg.neutral()))?;
+        }
+        cf.push(start.elapsed() / repeats);
+    }
+    cf.sort();
+    let cf_median = cf[cf.len() / 2];
+    if !all_walls.is_empty() {
+        all_walls.sort();
+        let ga_median = all_walls[all_walls.len() / 2];
+        out += &format!(
+            "Closed-form IK on the same 30 poses: median {:.3} µs per leg ({repeats} repeats each); GA with restarts, median {:.3} ms per leg: ratio GA / closed form = {:.0}×\n",
+            cf_median.as_secs_f64() * 1e6,
+            ga_median.as_secs_f64() * 1e3,
+            ga_median.as_secs_f64() / cf_median.as_secs_f64()
+        );
+    }
+    #[allow(clippy::print_stdout, reason = "the command's output")]
+    {
+        print!("{out}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn table(title: &str, per_position: &[Vec<Solve>]) -> String {
+    let mut s = format!("### GA {title}\n\n| position | mean | best | worst | std dev |\n|---:|---:|---:|---:|---:|\n");
+    let mut sums = [0.0; 4];
+    for (i, solves) in per_position.iter().enumerate() {
+        let f: Vec<f64> = solves.iter().map(|s| s.fitness).collect();
+        let n = f.len() as f64;
+        let mean = f.iter().sum::<f64>() / n;
+        let best = f.iter().copied().fold(f64::INFINITY, f64::min);
+        let worst = f.iter().copied().fold(0.0, f64::max);
+        let sd = (f.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n).sqrt();
+        for (acc, v) in sums.iter_mut().zip([mean, best, worst, sd]) {
+            *acc += v;
+        }
+        s += &format!("| {} | {mean:.6} | {best:.6} | {worst:.6} | {sd:.6} |\n", i + 1);
+    }
+    let m = per_position.len() as f64;
+    s += &format!(
+        "| **average** | {:.6} | {:.6} | {:.6} | {:.6} |\n\n",
+        sums[0] / m,
+        sums[1] / m,
+        sums[2] / m,
+        sums[3] / m
+    );
+    let all: Vec<&Solve> = per_position.iter().flatten().collect();
+    let converged = all.iter().filter(|s| s.converged).count();
+    let mut gens: Vec<u32> = all.iter().map(|s| s.generations).collect();
+    gens.sort_unstable();
+    let mut walls: Vec<Duration> = all.iter().map(|s| s.wall).collect();
+    walls.sort();
+    let q = |len: usize, p: f64| ((len as f64 - 1.0) * p).round() as usize;
+    let ms = |d: Duration| d.as_secs_f64() * 1e3;
+    s += &format!(
+        "Converged (fitness ≤ target): {converged}/{} ({:.1}%). Generations per solve: median {}, p90 {}, max {}. Wall time per solve: median {:.2} ms, p90 {:.2} ms, max {:.2} ms.\n\n",
+        all.len(),
+        100.0 * converged as f64 / all.len() as f64,
+        gens[q(gens.len(), 0.5)],
+        gens[q(gens.len(), 0.9)],
+        gens[gens.len() - 1],
+        ms(walls[q(walls.len(), 0.5)]),
+        ms(walls[q(walls.len(), 0.9)]),
+        ms(walls[walls.len() - 1]),
+    );
+    s
+}
