@@ -1,0 +1,280 @@
+//! A virtual SSC-32: the board's behaviour as a pure state machine over time (sans-io).
+//!
+//! Time is a `Duration` since power-up, given by the caller (a real clock over a pty, or a
+//! stepped virtual clock in tests). The board:
+//! - parses what it receives (malformed lines are ignored and kept in [`Board::errors`]);
+//! - moves 32 servos in 20 ms frames: the pulse a servo gets changes only at frame boundaries;
+//! - runs a line's servos as a group move: all start together at the next frame and arrive
+//!   together after `max(T, the slowest servo's distance / its S)`;
+//! - ignores T and S for a servo's first move after power-up (it does not know where the servo
+//!   is), which jumps to its target at the next frame;
+//! - `STOP` freezes a servo where it is; `PO` shifts its output pulse by −100…100 µs;
+//! - answers `Q` with `.` (done) or `+` (moving), `QP` with pulse/10 bytes, `VER` with
+//!   [`VERSION`], digital inputs with `0`/`1` and analog inputs with one byte each.
+
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::Ssc32Error;
+use crate::protocol::{CHANNELS, CR, Command, Event, Level, Parser};
+
+/// The board's answer to `VER` (without its carriage return).
+pub const VERSION: &str = "SSC32-V2.50-KOKONE-EMULATOR";
+/// The board's servo frame.
+pub const FRAME: Duration = Duration::from_millis(20);
+
+/// One received chunk, with the time it arrived.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Received {
+    /// Time since power-up.
+    pub time: Duration,
+    /// The bytes.
+    pub bytes: Vec<u8>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Channel {
+    /// `None` until the first move: no pulses yet.
+    from_us: Option<f64>,
+    target_us: f64,
+    start: Duration,
+    duration: Duration,
+    offset_us: i8,
+    output: Option<Level>,
+}
+
+impl Channel {
+    /// The pulse emitted in the frame starting at `frame_time`.
+    fn pulse_at(&self, frame_time: Duration) -> Option<f64> {
+        let from = self.from_us?;
+        if frame_time < self.start {
+            return Some(from);
+        }
+        if frame_time >= self.start + self.duration {
+            return Some(self.target_us);
+        }
+        let k = (frame_time - self.start).as_secs_f64() / self.duration.as_secs_f64();
+        Some(from + (self.target_us - from) * k)
+    }
+
+    /// Pending or in progress: its target frame has not been emitted yet.
+    fn moving_at(&self, frame_time: Duration) -> bool {
+        self.from_us.is_some() && frame_time < self.start + self.duration
+    }
+}
+
+/// The virtual board.
+#[derive(Debug, Clone)]
+pub struct Board {
+    channels: [Channel; CHANNELS as usize],
+    parser: Parser,
+    received: Vec<Received>,
+    errors: Vec<Ssc32Error>,
+    digital: [bool; 4],
+    latched_low: [bool; 4],
+    analog: [u8; 4],
+}
+
+impl Default for Board {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Start of the first frame at or after `t`.
+fn next_frame(t: Duration) -> Duration {
+    let f = FRAME.as_nanos();
+    let n = t.as_nanos().div_ceil(f);
+    Duration::from_nanos((n * f) as u64)
+}
+
+/// Start of the frame containing `t`.
+fn frame_of(t: Duration) -> Duration {
+    let f = FRAME.as_nanos();
+    Duration::from_nanos((t.as_nanos() / f * f) as u64)
+}
+
+impl Board {
+    /// A board just powered up: no pulses, inputs high (pull-ups), analog inputs 0.
+    pub fn new() -> Self {
+        Board {
+            channels: [Channel::default(); CHANNELS as usize],
+            parser: Parser::new(),
+            received: Vec::new(),
+            errors: Vec::new(),
+            digital: [true; 4],
+            latched_low: [false; 4],
+            analog: [0; 4],
+        }
+    }
+
+    /// Receives bytes at time `now`; returns the board's answers.
+    pub fn receive(&mut self, bytes: &[u8], now: Duration) -> Vec<u8> {
+        if !bytes.is_empty() {
+            self.received.push(Received { time: now, bytes: bytes.to_vec() });
+        }
+        let mut out = Vec::new();
+        for &b in bytes {
+            match self.parser.push(b) {
+                Some(Event::Line(commands)) => {
+                    for command in commands {
+                        self.execute(&command, now, &mut out);
+                    }
+                }
+                Some(Event::Error(e)) => self.errors.push(e),
+                Some(Event::Cancelled) | None => {}
+            }
+        }
+        out
+    }
+
+    fn execute(&mut self, command: &Command, now: Duration, out: &mut Vec<u8>) {
+        let frame = frame_of(now);
+        match command {
+            Command::Move { servos, time_ms } => {
+                let start = next_frame(now);
+                // The group's duration: the longest of T and every servo's distance / S.
+                let mut duration = Duration::from_millis(u64::from(time_ms.unwrap_or(0)));
+                for s in servos {
+                    let ch = &self.channels[s.channel as usize];
+                    if let (Some(current), Some(speed)) = (ch.pulse_at(frame), s.speed_us_per_s)
+                        && speed > 0
+                    {
+                        let d = (f64::from(s.pulse_width_us) - current).abs() / f64::from(speed);
+                        duration = duration.max(Duration::from_secs_f64(d));
+                    }
+                }
+                for s in servos {
+                    let ch = &mut self.channels[s.channel as usize];
+                    let current = ch.pulse_at(frame);
+                    ch.output = None;
+                    match current {
+                        // First move after power-up: no known position, so T and S are ignored.
+                        None => {
+                            *ch = Channel {
+                                from_us: Some(f64::from(s.pulse_width_us)),
+                                target_us: f64::from(s.pulse_width_us),
+                                start,
+                                duration: Duration::ZERO,
+                                ..*ch
+                            };
+                        }
+                        Some(from) => {
+                            *ch = Channel {
+                                from_us: Some(from),
+                                target_us: f64::from(s.pulse_width_us),
+                                start,
+                                duration,
+                                ..*ch
+                            };
+                        }
+                    }
+                }
+            }
+            Command::PulseOffsets(v) => {
+                for &(c, o) in v {
+                    self.channels[c as usize].offset_us = o;
+                }
+            }
+            Command::Discrete(v) => {
+                for &(c, level) in v {
+                    self.channels[c as usize] = Channel { output: Some(level), ..Channel::default() };
+                }
+            }
+            Command::BankOutputs(v) => {
+                for &(bank, value) in v {
+                    for bit in 0..8u8 {
+                        let level = if value & (1 << bit) != 0 { Level::High } else { Level::Low };
+                        self.channels[(bank * 8 + bit) as usize] =
+                            Channel { output: Some(level), ..Channel::default() };
+                    }
+                }
+            }
+            Command::Stop { channel } => {
+                let ch = &mut self.channels[*channel as usize];
+                if let Some(p) = ch.pulse_at(frame) {
+                    *ch = Channel { from_us: Some(p), target_us: p, start: frame, duration: Duration::ZERO, ..*ch };
+                }
+            }
+            Command::QueryMovement => out.push(if self.is_moving(now) { b'+' } else { b'.' }),
+            Command::QueryPulseWidth { channels } => {
+                for &c in channels {
+                    let p = self.pulse_width_us(c, now).unwrap_or(0.0);
+                    out.push((p.round() as u32 / 10).min(255) as u8);
+                }
+            }
+            Command::Version => {
+                out.extend_from_slice(VERSION.as_bytes());
+                out.push(CR);
+            }
+            Command::ReadDigital(qs) => {
+                for q in qs {
+                    let i = q.input.index();
+                    let high = if q.latched {
+                        let was_low = self.latched_low[i] || !self.digital[i];
+                        self.latched_low[i] = false;
+                        !was_low
+                    } else {
+                        self.digital[i]
+                    };
+                    out.push(if high { b'1' } else { b'0' });
+                }
+            }
+            Command::ReadAnalog(qs) => out.extend(qs.iter().map(|i| self.analog[i.index()])),
+        }
+    }
+
+    /// The pulse width a channel is getting at `now` (`None`: no pulses yet, or a digital output).
+    /// Includes the channel's pulse offset.
+    pub fn pulse_width_us(&self, channel: u8, now: Duration) -> Option<f64> {
+        let ch = self.channels.get(channel as usize)?;
+        if ch.output.is_some() {
+            return None;
+        }
+        ch.pulse_at(frame_of(now)).map(|p| p + f64::from(ch.offset_us))
+    }
+
+    /// Whether any servo is still moving at `now`.
+    pub fn is_moving(&self, now: Duration) -> bool {
+        let frame = frame_of(now);
+        self.channels.iter().any(|c| c.moving_at(frame))
+    }
+
+    /// A discrete output's level.
+    pub fn output(&self, channel: u8) -> Option<Level> {
+        self.channels.get(channel as usize)?.output
+    }
+
+    /// Sets a digital input (A–D = 0–3).
+    pub fn set_digital_input(&mut self, input: usize, high: bool) {
+        if input < 4 {
+            if !high {
+                self.latched_low[input] = true;
+            }
+            self.digital[input] = high;
+        }
+    }
+
+    /// Sets an analog input (A–D = 0–3), 0–255 for 0–5 V.
+    pub fn set_analog_input(&mut self, input: usize, value: u8) {
+        if input < 4 {
+            self.analog[input] = value;
+        }
+    }
+
+    /// Everything received, with times.
+    pub fn received(&self) -> &[Received] {
+        &self.received
+    }
+
+    /// All received bytes, concatenated.
+    pub fn received_bytes(&self) -> Vec<u8> {
+        self.received.iter().flat_map(|r| r.bytes.iter().copied()).collect()
+    }
+
+    /// Malformed lines the board ignored.
+    pub fn errors(&self) -> &[Ssc32Error] {
+        &self.errors
+    }
+}
