@@ -106,3 +106,43 @@ fn a_ga_that_does_not_converge_says_so() {
     assert_eq!(v["ga"]["generations"], 3);
     assert!(String::from_utf8_lossy(&out.stderr).contains("did not converge"));
 }
+
+#[test]
+fn stand_goes_through_the_built_in_emulator_and_reads_back() {
+    let v = json_ok(&["stand", "--time-s", "0.2"]);
+    assert_eq!(v["all_match"], true);
+    assert_eq!(v["servos"].as_array().unwrap().len(), 22);
+    assert_eq!(v["tx_bytes"], v["emulator_received_bytes"]);
+    assert!(v["command"].as_str().unwrap().starts_with("#0P1500#1P1500"));
+}
+
+#[test]
+fn ssc32_refusals_are_clear() {
+    refused(&["stand", "--port", "/dev/kokone-no-such-port"], "serial port /dev/kokone-no-such-port does not exist");
+    refused(&["stand", "--time-s", "100"], "move time 100000 ms is outside 0..=65535 ms");
+    refused(
+        &["--calibration", "/nonexistent/cal.json", "calibration"],
+        "cannot read calibration /nonexistent/cal.json",
+    );
+    let dir = std::env::temp_dir().join(format!("kokone-cli-cal-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = kokone(&["calibration"]);
+    let mut cal: Value = serde_json::from_slice(&out.stdout).unwrap();
+    cal["servos"][1]["channel"] = 0.into();
+    let path = dir.join("cal.json");
+    std::fs::write(&path, serde_json::to_string(&cal).unwrap()).unwrap();
+    refused(
+        &["--calibration", path.to_str().unwrap(), "stand"],
+        "servo right_hip_yaw: channel 0 is also used by right_hip_roll",
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn emulator_serves_and_reports() {
+    let out = kokone(&["emulator", "--duration-s", "0.2"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("SSC-32 emulator on /dev/"));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["bytes_received"], 0);
+}

@@ -330,6 +330,14 @@ pub fn ik(robot: &Robot, args: &IkArgs) -> anyhow::Result<ExitCode> {
     })
 }
 
+/// A one-line note on stderr (stdout stays machine-readable).
+pub fn info(message: &str) {
+    #[allow(clippy::print_stderr, reason = "the binary's notes")]
+    {
+        eprintln!("kokone: {message}");
+    }
+}
+
 /// A one-line warning on stderr.
 pub fn warn(message: &str) {
     #[allow(clippy::print_stderr, reason = "the binary's warnings")]

@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand};
 mod bench_ga;
 mod kinematics;
 mod pose_arg;
+mod ssc32_cmd;
 
 /// Kokone: kinematics, genetic-algorithm IK, SSC-32 control and MCAP recording for a small
 /// humanoid (the 2009 thesis robot by default).
@@ -26,6 +27,11 @@ struct Cli {
     #[arg(long, global = true, value_name = "FILE")]
     robot: Option<PathBuf>,
 
+    /// SSC-32 calibration JSON (see schemas/calibration.schema.json); default: the built-in
+    /// Kokone calibration.
+    #[arg(long, global = true, value_name = "FILE")]
+    calibration: Option<PathBuf>,
+
     #[command(subcommand)]
     command: Command,
 }
@@ -38,6 +44,12 @@ enum Command {
     Ik(kinematics::IkArgs),
     /// Print the robot description in use (JSON).
     Robot,
+    /// Print the SSC-32 calibration in use (JSON).
+    Calibration,
+    /// Run an SSC-32 emulator on a pseudo-terminal until Ctrl-C.
+    Emulator(ssc32_cmd::EmulatorArgs),
+    /// Send the neutral standing pose to the SSC-32 (default: the built-in emulator).
+    Stand(ssc32_cmd::StandArgs),
     /// Benchmarks that are experiments (wall-clock figures, not tests).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -69,6 +81,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Fk(args) => kinematics::fk(&robot, &args),
         Command::Ik(args) => kinematics::ik(&robot, &args),
         Command::Robot => kinematics::print_json(robot.description()),
+        Command::Calibration => {
+            kinematics::print_json(ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?.file())
+        }
+        Command::Emulator(args) => ssc32_cmd::emulator(&args),
+        Command::Stand(args) => {
+            let calibration = ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?;
+            ssc32_cmd::stand(&robot, &calibration, &args)
+        }
         Command::Bench(BenchCommand::Ga(args)) => bench_ga::bench_ga(&robot, &args),
     }
 }

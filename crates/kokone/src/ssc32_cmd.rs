@@ -1,0 +1,211 @@
+//! `kokone emulator`, `kokone stand`, `kokone calibration`, and opening ports.
+
+use std::path::Path;
+use std::process::ExitCode;
+use std::sync::mpsc;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use kokone_model::Robot;
+use kokone_ssc32::emulator::PtyEmulator;
+use kokone_ssc32::transport::{Direction, FlowControl};
+use kokone_ssc32::{Calibration, EncodeOptions, SerialPort, SpeedPolicy, Transport, encode};
+use serde::Serialize;
+
+use crate::kinematics::print_json;
+
+/// Loads `--calibration FILE` or the built-in Kokone calibration, checked against the robot.
+pub fn load_calibration(path: Option<&Path>, robot: &Robot) -> anyhow::Result<Calibration> {
+    match path {
+        None => Calibration::kokone(robot.description())
+            .context("the built-in Kokone calibration does not fit this robot description; pass --calibration FILE"),
+        Some(path) => {
+            let text =
+                std::fs::read_to_string(path).with_context(|| format!("cannot read calibration {}", path.display()))?;
+            Calibration::from_json_str(&text, robot.description()).with_context(|| {
+                format!("{} is not a valid calibration for robot {:?}", path.display(), robot.description().name)
+            })
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FlowArg {
+    /// No flow control (what the SSC-32 itself does).
+    None,
+    /// XON/XOFF (the thesis' setting).
+    Software,
+    /// RTS/CTS.
+    Hardware,
+}
+
+impl From<FlowArg> for FlowControl {
+    fn from(f: FlowArg) -> Self {
+        match f {
+            FlowArg::None => FlowControl::None,
+            FlowArg::Software => FlowControl::Software,
+            FlowArg::Hardware => FlowControl::Hardware,
+        }
+    }
+}
+
+/// Where commands go.
+#[derive(Debug, Clone, Args)]
+pub struct PortArgs {
+    /// Serial device of a real SSC-32 (115200 baud, 8N1). Default: the built-in emulator on a
+    /// pseudo-terminal, driven through the same serial code.
+    #[arg(long, value_name = "PATH")]
+    pub port: Option<String>,
+    /// Serial flow control.
+    #[arg(long, value_enum, default_value = "none")]
+    pub flow_control: FlowArg,
+}
+
+/// An open port, and the emulator behind it when there is no `--port`.
+pub struct OpenPort {
+    pub transport: Transport<SerialPort>,
+    pub emulator: Option<PtyEmulator>,
+}
+
+impl PortArgs {
+    pub fn open(&self) -> anyhow::Result<OpenPort> {
+        let flow = FlowControl::from(self.flow_control);
+        match &self.port {
+            Some(path) => Ok(OpenPort { transport: Transport::new(SerialPort::open(path, flow)?), emulator: None }),
+            None => {
+                let emulator = PtyEmulator::start().context("cannot start the built-in SSC-32 emulator")?;
+                let port = SerialPort::open(emulator.path(), flow)
+                    .with_context(|| format!("cannot open the emulator's pty {}", emulator.path()))?;
+                Ok(OpenPort { transport: Transport::new(port), emulator: Some(emulator) })
+            }
+        }
+    }
+}
+
+/// Runs an SSC-32 emulator on a pseudo-terminal until Ctrl-C.
+///
+/// Prints the pty path: open it as the serial port of any SSC-32 program (115200 baud, 8N1), or
+/// pass it to Kokone's `--port`. On exit, prints what it received.
+#[derive(Debug, Args)]
+pub struct EmulatorArgs {
+    /// Stop by itself after this many seconds (default: serve until Ctrl-C).
+    #[arg(long, value_name = "SECONDS")]
+    duration_s: Option<f64>,
+}
+
+#[derive(Debug, Serialize)]
+struct EmulatorSummary {
+    pty: String,
+    served_s: f64,
+    bytes_received: usize,
+    chunks_received: usize,
+    malformed_lines: Vec<String>,
+}
+
+pub fn emulator(args: &EmulatorArgs) -> anyhow::Result<ExitCode> {
+    let emulator = PtyEmulator::start().context("cannot start the SSC-32 emulator")?;
+    let (tx, rx) = mpsc::channel();
+    ctrlc::set_handler(move || {
+        let _ = tx.send(());
+    })
+    .context("cannot install the Ctrl-C handler")?;
+    crate::kinematics::info(&format!("SSC-32 emulator on {} (115200 baud, 8N1); Ctrl-C stops it", emulator.path()));
+    match args.duration_s {
+        Some(s) if s.is_finite() && s >= 0.0 => {
+            let _ = rx.recv_timeout(Duration::from_secs_f64(s));
+        }
+        Some(s) => anyhow::bail!("--duration-s {s} must be a non-negative number of seconds"),
+        None => {
+            let _ = rx.recv();
+        }
+    }
+    let summary = {
+        let board = emulator.board();
+        EmulatorSummary {
+            pty: emulator.path().to_string(),
+            served_s: emulator.now().as_secs_f64(),
+            bytes_received: board.received().iter().map(|r| r.bytes.len()).sum(),
+            chunks_received: board.received().len(),
+            malformed_lines: board.errors().iter().map(ToString::to_string).collect(),
+        }
+    };
+    emulator.stop();
+    print_json(&summary)
+}
+
+/// Sends the neutral standing pose (all servos) through the safe encoder and checks it arrived.
+///
+/// Encodes every joint at its neutral angle, sends one group move, polls `Q` until the board
+/// reports the move done, reads every channel back with `QP` and compares.
+#[derive(Debug, Args)]
+pub struct StandArgs {
+    #[command(flatten)]
+    port: PortArgs,
+    /// Move time in seconds.
+    #[arg(long, default_value_t = 1.0)]
+    time_s: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct StandOut {
+    port: String,
+    version: String,
+    command: String,
+    bytes: usize,
+    servos: Vec<StandServo>,
+    all_match: bool,
+    tx_bytes: usize,
+    rx_bytes: usize,
+    /// With the built-in emulator: the bytes it received (equal to `tx_bytes`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    emulator_received_bytes: Option<usize>,
+}
+
+#[derive(Debug, Serialize)]
+struct StandServo {
+    joint: String,
+    channel: u8,
+    sent_us: u16,
+    read_back_us: u16,
+}
+
+pub fn stand(robot: &Robot, calibration: &Calibration, args: &StandArgs) -> anyhow::Result<ExitCode> {
+    let frame: Vec<(&str, f64)> = robot.description().all_joints().map(|j| (j.name.as_str(), j.neutral_rad)).collect();
+    let options = EncodeOptions { speed_policy: SpeedPolicy::Refuse, ..EncodeOptions::timed(args.time_s) };
+    let encoded = encode(calibration, &frame, &[], &options).context("the standing pose cannot be encoded")?;
+    let mut open = args.port.open()?;
+    let t = &mut open.transport;
+    let version = t.version()?;
+    t.send(&encoded.bytes)?;
+    t.wait_until_idle(Duration::from_millis(20), Duration::from_secs_f64(args.time_s + 5.0))?;
+    let channels: Vec<u8> = encoded.servos.iter().map(|s| s.channel).collect();
+    let read_back = t.pulse_widths_us(&channels)?;
+    let servos: Vec<StandServo> = encoded
+        .servos
+        .iter()
+        .zip(&read_back)
+        .map(|(s, &r)| StandServo {
+            joint: s.joint.clone(),
+            channel: s.channel,
+            sent_us: s.pulse_width_us,
+            read_back_us: r,
+        })
+        .collect();
+    // QP has 10 µs resolution.
+    let all_match = servos.iter().all(|s| s.sent_us / 10 * 10 == s.read_back_us);
+    let count = |d: Direction| t.log().iter().filter(|e| e.direction == d).map(|e| e.bytes.len()).sum();
+    let out = StandOut {
+        port: args.port.port.clone().unwrap_or_else(|| "built-in emulator".into()),
+        version,
+        command: String::from_utf8_lossy(&encoded.bytes).trim_end().to_string(),
+        bytes: encoded.bytes.len(),
+        all_match,
+        tx_bytes: count(Direction::Tx),
+        rx_bytes: count(Direction::Rx),
+        emulator_received_bytes: open.emulator.as_ref().map(|e| e.board().received_bytes().len()),
+        servos,
+    };
+    print_json(&out)?;
+    Ok(if all_match { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+}
