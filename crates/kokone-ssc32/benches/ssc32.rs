@@ -9,8 +9,11 @@ use kokone_ssc32::protocol::Parser;
 use kokone_ssc32::transport::BYTE_TIME;
 use kokone_ssc32::{Calibration, EncodeOptions, encode};
 
-fn frames(robot: &RobotDescription) -> (Vec<(&str, f64)>, Vec<(&str, f64)>) {
-    let legs: Vec<(&str, f64)> = robot
+/// Joint name and angle, as the encoder takes them.
+type Frame<'a> = Vec<(&'a str, f64)>;
+
+fn frames(robot: &RobotDescription) -> (Frame<'_>, Frame<'_>) {
+    let legs: Frame = robot
         .legs
         .right
         .joints
