@@ -72,6 +72,16 @@ pub struct Legs {
     pub left: LegSpec,
 }
 
+impl Legs {
+    /// One leg's description.
+    pub fn side(&self, side: crate::Side) -> &LegSpec {
+        match side {
+            crate::Side::Right => &self.right,
+            crate::Side::Left => &self.left,
+        }
+    }
+}
+
 /// One leg: its DH base in the hip frame, joints and DH table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -1,0 +1,138 @@
+//! Motion planning for Kokone: the thesis' statically stable walk, scripted keyframes, and the
+//! static-stability check both go through.
+//!
+//! A plan is a list of [`PlannedPose`]s: where the hip and both feet are in the world frame
+//! (x forward, y left, z up; identity = upright hip, flat feet), which feet carry the robot, how
+//! long the pose lasts, and its [`Stability`]: the centre of mass (from the robot description's
+//! mass model and the closed-form IK of the pose), its projection on the ground, the support
+//! polygon (the sole of the standing foot, or the convex hull of both soles) and the margin — the
+//! signed distance from the projection to the polygon's edge, positive inside.
+//!
+//! Everything here is pure: no files, clock or output.
+
+use kokone_model::{ModelError, Side};
+use nalgebra::Isometry3;
+use serde::{Deserialize, Serialize};
+
+pub mod stability;
+pub mod targets;
+pub mod walk;
+
+pub use stability::{Stability, assess};
+pub use targets::{Keyframe, TargetsFile, plan_keyframes};
+pub use walk::{WalkParams, plan_walk};
+
+/// Which feet carry the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Support {
+    /// Both feet on the ground.
+    Double,
+    /// Only the left foot.
+    Left,
+    /// Only the right foot.
+    Right,
+}
+
+impl Support {
+    /// The single foot carrying the robot, if only one does.
+    pub fn single(self) -> Option<Side> {
+        match self {
+            Support::Double => None,
+            Support::Left => Some(Side::Left),
+            Support::Right => Some(Side::Right),
+        }
+    }
+}
+
+/// One pose of a plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannedPose {
+    /// 0-based position in the plan.
+    pub index: u32,
+    /// What the pose does, e.g. `init/lower-hip`, `cycle/lift-right`.
+    pub phase: String,
+    /// Which feet carry the robot.
+    pub support: Support,
+    /// How long the move to this pose takes.
+    pub duration_s: f64,
+    /// The hip in the world frame.
+    pub world_from_hip: Isometry3<f64>,
+    /// The right foot in the world frame.
+    pub world_from_right_foot: Isometry3<f64>,
+    /// The left foot in the world frame.
+    pub world_from_left_foot: Isometry3<f64>,
+    /// Arm and head joints (name, angle), all of them.
+    pub other_joints_rad: Vec<(String, f64)>,
+    /// Centre of mass, support polygon and margin.
+    pub stability: Stability,
+}
+
+impl PlannedPose {
+    /// A foot in the world frame.
+    pub fn world_from_foot(&self, side: Side) -> Isometry3<f64> {
+        match side {
+            Side::Right => self.world_from_right_foot,
+            Side::Left => self.world_from_left_foot,
+        }
+    }
+
+    /// A foot in the hip frame: what the IK stage solves.
+    pub fn hip_from_foot(&self, side: Side) -> Isometry3<f64> {
+        self.world_from_hip.inverse() * self.world_from_foot(side)
+    }
+}
+
+/// Everything that can make a plan impossible.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GaitError {
+    /// A parameter is out of its meaningful range.
+    #[error("gait parameter {parameter} = {value}: {expected}")]
+    InvalidParameter {
+        /// The parameter's name.
+        parameter: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        expected: &'static str,
+    },
+    /// A pose cannot be reached by a leg.
+    #[error("pose {pose} ({phase}): {source}")]
+    Unreachable {
+        /// Pose index.
+        pose: u32,
+        /// Its phase.
+        phase: String,
+        /// The kinematic reason.
+        source: ModelError,
+    },
+    /// A pose's centre of mass is not safely inside its support polygon.
+    #[error(
+        "pose {pose} ({phase}) is statically unstable: the centre of mass is {:.1} mm {} the support polygon (needs at least {:.1} mm inside); move the hip over the support foot, shorten the step or lower the foot lift",
+        margin_m.abs() * 1000.0, if *margin_m >= 0.0 { "inside" } else { "outside" }, min_margin_m * 1000.0
+    )]
+    Unstable {
+        /// Pose index.
+        pose: u32,
+        /// Its phase.
+        phase: String,
+        /// Signed margin (positive inside).
+        margin_m: f64,
+        /// The required margin.
+        min_margin_m: f64,
+    },
+    /// A targets file is malformed.
+    #[error("targets file: {message}")]
+    Targets {
+        /// What is wrong, naming the keyframe and field.
+        message: String,
+    },
+    /// No foot is on the ground.
+    #[error("pose {pose} ({phase}): neither foot is on the ground (z ≤ {:.1} mm); keep one foot down", targets::GROUND_TOLERANCE_M * 1000.0)]
+    NoSupport {
+        /// Pose index.
+        pose: u32,
+        /// Its phase.
+        phase: String,
+    },
+}
