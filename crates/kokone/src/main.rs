@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand};
 mod bench_ga;
 mod kinematics;
 mod pose_arg;
+mod session;
 mod ssc32_cmd;
 
 /// Kokone: kinematics, genetic-algorithm IK, SSC-32 control and MCAP recording for a small
@@ -42,6 +43,12 @@ enum Command {
     Fk(kinematics::FkArgs),
     /// Inverse kinematics of one leg: the joints that put the foot at a pose.
     Ik(kinematics::IkArgs),
+    /// Walk: plan the thesis' static walk, solve, encode, send, and record it all (MCAP).
+    Walk(session::WalkArgs),
+    /// Run a scripted motion (keyframes of hip and feet), recorded like a walk.
+    Run(session::RunArgs),
+    /// Print a recording's channels, message counts, time range and session metadata.
+    Inspect(session::InspectArgs),
     /// Print the robot description in use (JSON).
     Robot,
     /// Print the SSC-32 calibration in use (JSON).
@@ -85,6 +92,15 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             kinematics::print_json(ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?.file())
         }
         Command::Emulator(args) => ssc32_cmd::emulator(&args),
+        Command::Walk(args) => {
+            let calibration = ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?;
+            session::walk(&robot, &calibration, &args)
+        }
+        Command::Run(args) => {
+            let calibration = ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?;
+            session::run(&robot, &calibration, &args)
+        }
+        Command::Inspect(args) => session::inspect(&args),
         Command::Stand(args) => {
             let calibration = ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?;
             ssc32_cmd::stand(&robot, &calibration, &args)

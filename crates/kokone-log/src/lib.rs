@@ -1,0 +1,25 @@
+//! Kokone's recordings: one MCAP file per session in which every stage writes typed,
+//! schema'd JSON channels.
+//!
+//! - [`topic`]: the channels (`/plan/targets`, `/ik/solution`, `/ssc32/command`, …) and their
+//!   schemas, compiled in from the workspace's `schemas/` folder — the same files the tests
+//!   validate messages against.
+//! - [`messages`]: Kokone's message types; [`foxglove`]: the Foxglove types (`/tf`, `/scene`,
+//!   `/joint_states`, `/log`) so that Foxglove shows a recording with no setup.
+//! - [`recorder`]: the writer (zstd chunks; a flush ends a chunk, so a crash loses at most what
+//!   came after the last flush), generic over any `Write + Seek`.
+//! - [`reader`]: reads every complete message of a whole, truncated or damaged recording.
+//!
+//! No files are opened here: the binary hands the recorder its output.
+
+mod error;
+pub mod foxglove;
+pub mod messages;
+pub mod reader;
+pub mod recorder;
+pub mod topic;
+
+pub use error::LogError;
+pub use reader::{Recording, read};
+pub use recorder::Recorder;
+pub use topic::Topic;

@@ -1,0 +1,113 @@
+//! The recorder: one MCAP file per session, zstd chunks, JSON messages with `jsonschema`
+//! schemas, every channel declared up front.
+
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+
+use serde::Serialize;
+
+use crate::error::{LogError, mcap_error};
+use crate::topic::Topic;
+
+/// Name of the MCAP metadata record with the session's facts.
+pub const SESSION_METADATA: &str = "kokone.session";
+/// The profile string of Kokone recordings.
+pub const PROFILE: &str = "kokone";
+
+/// Writes a recording. Complete chunks are on disk after every [`Recorder::flush`], so a crash
+/// loses at most what was written since the last flush.
+pub struct Recorder<W: Write + Seek> {
+    writer: mcap::Writer<W>,
+    channel_ids: BTreeMap<Topic, u16>,
+    sequence: u32,
+    messages: BTreeMap<Topic, u64>,
+}
+
+impl<W: Write + Seek> std::fmt::Debug for Recorder<W> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recorder").field("sequence", &self.sequence).field("messages", &self.messages).finish()
+    }
+}
+
+impl<W: Write + Seek> Recorder<W> {
+    /// Starts a recording: header, every schema and channel, and the session metadata.
+    pub fn new(out: W, session: &BTreeMap<String, String>) -> Result<Self, LogError> {
+        let options = mcap::WriteOptions::new()
+            .profile(PROFILE)
+            .library(format!("kokone {}", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(256 * 1024));
+        let mut writer = options.create(out).map_err(mcap_error("start"))?;
+        let mut channel_ids = BTreeMap::new();
+        let mut schema_ids = BTreeMap::new();
+        for topic in Topic::ALL {
+            let schema_id = match schema_ids.get(topic.schema_name()) {
+                Some(&id) => id,
+                None => {
+                    let id = writer
+                        .add_schema(topic.schema_name(), "jsonschema", topic.schema_text().as_bytes())
+                        .map_err(mcap_error("schema"))?;
+                    schema_ids.insert(topic.schema_name(), id);
+                    id
+                }
+            };
+            let id =
+                writer.add_channel(schema_id, topic.name(), "json", &BTreeMap::new()).map_err(mcap_error("channel"))?;
+            channel_ids.insert(topic, id);
+        }
+        writer
+            .write_metadata(&mcap::records::Metadata { name: SESSION_METADATA.into(), metadata: session.clone() })
+            .map_err(mcap_error("metadata"))?;
+        Ok(Recorder { writer, channel_ids, sequence: 0, messages: BTreeMap::new() })
+    }
+
+    /// Writes one message at `log_time_ns` (nanoseconds; the session's clock).
+    pub fn write<T: Serialize>(&mut self, topic: Topic, log_time_ns: u64, message: &T) -> Result<(), LogError> {
+        let data = serde_json::to_vec(message)
+            .map_err(|e| LogError::Message { topic: topic.name().into(), cause: e.to_string() })?;
+        self.write_raw(topic, log_time_ns, &data)
+    }
+
+    /// Writes one message's JSON bytes as they are.
+    pub fn write_raw(&mut self, topic: Topic, log_time_ns: u64, data: &[u8]) -> Result<(), LogError> {
+        let channel_id = self.channel_ids[&topic];
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: self.sequence,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        *self.messages.entry(topic).or_default() += 1;
+        self.writer.write_to_known_channel(&header, data).map_err(mcap_error("write"))
+    }
+
+    /// Attaches a file (e.g. the URDF).
+    pub fn attach(&mut self, name: &str, media_type: &str, log_time_ns: u64, data: &[u8]) -> Result<(), LogError> {
+        self.writer
+            .attach(&mcap::Attachment {
+                log_time: log_time_ns,
+                create_time: log_time_ns,
+                name: name.into(),
+                media_type: media_type.into(),
+                data: std::borrow::Cow::Borrowed(data),
+            })
+            .map_err(mcap_error("attachment"))
+    }
+
+    /// Ends the current chunk and pushes it to the output.
+    pub fn flush(&mut self) -> Result<(), LogError> {
+        self.writer.flush().map_err(mcap_error("flush"))
+    }
+
+    /// Messages written per topic.
+    pub fn counts(&self) -> &BTreeMap<Topic, u64> {
+        &self.messages
+    }
+
+    /// Writes the summary and footer; the file is complete and indexed.
+    pub fn finish(mut self) -> Result<W, LogError> {
+        self.writer.finish().map_err(mcap_error("finish"))?;
+        Ok(self.writer.into_inner())
+    }
+}

@@ -1,0 +1,134 @@
+//! The channels of a Kokone recording and their schemas (the files in `schemas/`).
+
+/// Every channel of a recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Topic {
+    /// `/robot/description`, once.
+    RobotDescription,
+    /// `/ssc32/calibration`, once.
+    Calibration,
+    /// `/plan/params`, once.
+    PlanParams,
+    /// `/plan/targets`, per pose.
+    PlanTargets,
+    /// `/ik/ga/generation`, per GA generation.
+    GaGeneration,
+    /// `/ik/solution`, per pose and leg.
+    IkSolution,
+    /// `/ssc32/command`, per frame.
+    Ssc32Command,
+    /// `/ssc32/tx`, per write.
+    Ssc32Tx,
+    /// `/ssc32/rx`, per read.
+    Ssc32Rx,
+    /// `/tf`, per pose.
+    Tf,
+    /// `/scene`, per pose.
+    Scene,
+    /// `/joint_states`, per pose.
+    JointStates,
+    /// `/log`, per event.
+    Log,
+}
+
+impl Topic {
+    /// Every topic, in channel-id order.
+    pub const ALL: [Topic; 13] = [
+        Topic::RobotDescription,
+        Topic::Calibration,
+        Topic::PlanParams,
+        Topic::PlanTargets,
+        Topic::GaGeneration,
+        Topic::IkSolution,
+        Topic::Ssc32Command,
+        Topic::Ssc32Tx,
+        Topic::Ssc32Rx,
+        Topic::Tf,
+        Topic::Scene,
+        Topic::JointStates,
+        Topic::Log,
+    ];
+
+    /// The MCAP topic.
+    pub fn name(self) -> &'static str {
+        match self {
+            Topic::RobotDescription => "/robot/description",
+            Topic::Calibration => "/ssc32/calibration",
+            Topic::PlanParams => "/plan/params",
+            Topic::PlanTargets => "/plan/targets",
+            Topic::GaGeneration => "/ik/ga/generation",
+            Topic::IkSolution => "/ik/solution",
+            Topic::Ssc32Command => "/ssc32/command",
+            Topic::Ssc32Tx => "/ssc32/tx",
+            Topic::Ssc32Rx => "/ssc32/rx",
+            Topic::Tf => "/tf",
+            Topic::Scene => "/scene",
+            Topic::JointStates => "/joint_states",
+            Topic::Log => "/log",
+        }
+    }
+
+    /// The topic with this name.
+    pub fn from_name(name: &str) -> Option<Topic> {
+        Topic::ALL.into_iter().find(|t| t.name() == name)
+    }
+
+    /// The schema's name in the recording.
+    pub fn schema_name(self) -> &'static str {
+        match self {
+            Topic::RobotDescription => "kokone.RobotDescription",
+            Topic::Calibration => "kokone.Calibration",
+            Topic::PlanParams => "kokone.PlanParams",
+            Topic::PlanTargets => "kokone.PlanTarget",
+            Topic::GaGeneration => "kokone.GaGeneration",
+            Topic::IkSolution => "kokone.IkSolution",
+            Topic::Ssc32Command => "kokone.Ssc32Command",
+            Topic::Ssc32Tx | Topic::Ssc32Rx => "kokone.SerialBytes",
+            Topic::Tf => "foxglove.FrameTransforms",
+            Topic::Scene => "foxglove.SceneUpdate",
+            Topic::JointStates => "foxglove.JointStates",
+            Topic::Log => "foxglove.Log",
+        }
+    }
+
+    /// The schema's file under `schemas/`.
+    pub fn schema_file(self) -> &'static str {
+        match self {
+            Topic::RobotDescription => "robot-description.schema.json",
+            Topic::Calibration => "calibration.schema.json",
+            Topic::PlanParams => "plan-params.schema.json",
+            Topic::PlanTargets => "plan-target.schema.json",
+            Topic::GaGeneration => "ga-generation.schema.json",
+            Topic::IkSolution => "ik-solution.schema.json",
+            Topic::Ssc32Command => "ssc32-command.schema.json",
+            Topic::Ssc32Tx | Topic::Ssc32Rx => "serial-bytes.schema.json",
+            Topic::Tf => "foxglove/FrameTransforms.schema.json",
+            Topic::Scene => "foxglove/SceneUpdate.schema.json",
+            Topic::JointStates => "foxglove/JointStates.schema.json",
+            Topic::Log => "foxglove/Log.schema.json",
+        }
+    }
+
+    /// The schema's text (the same file the tests validate against).
+    pub fn schema_text(self) -> &'static str {
+        macro_rules! schema {
+            ($f:literal) => {
+                include_str!(concat!("../../../schemas/", $f))
+            };
+        }
+        match self {
+            Topic::RobotDescription => schema!("robot-description.schema.json"),
+            Topic::Calibration => schema!("calibration.schema.json"),
+            Topic::PlanParams => schema!("plan-params.schema.json"),
+            Topic::PlanTargets => schema!("plan-target.schema.json"),
+            Topic::GaGeneration => schema!("ga-generation.schema.json"),
+            Topic::IkSolution => schema!("ik-solution.schema.json"),
+            Topic::Ssc32Command => schema!("ssc32-command.schema.json"),
+            Topic::Ssc32Tx | Topic::Ssc32Rx => schema!("serial-bytes.schema.json"),
+            Topic::Tf => schema!("foxglove/FrameTransforms.schema.json"),
+            Topic::Scene => schema!("foxglove/SceneUpdate.schema.json"),
+            Topic::JointStates => schema!("foxglove/JointStates.schema.json"),
+            Topic::Log => schema!("foxglove/Log.schema.json"),
+        }
+    }
+}
