@@ -193,7 +193,7 @@ fn default_out() -> PathBuf {
 }
 
 enum Target {
-    Emulated(Transport<EmulatedPort>),
+    Emulated(Box<Transport<EmulatedPort>>),
     Serial(Transport<SerialPort>, Option<PtyEmulator>),
     None,
 }
@@ -225,7 +225,7 @@ fn session(
             .with_context(|| format!("cannot open the emulator's pty {}", emulator.path()))?;
         Target::Serial(Transport::new(port), Some(emulator))
     } else {
-        Target::Emulated(Transport::new(EmulatedPort::new()))
+        Target::Emulated(Box::new(Transport::new(EmulatedPort::new())))
     };
     params.port = match &target {
         Target::Emulated(_) => "emulator (virtual clock)".into(),
