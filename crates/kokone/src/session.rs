@@ -192,9 +192,10 @@ fn default_out() -> PathBuf {
     PathBuf::from(format!("kokone-{stamp}.mcap"))
 }
 
+/// Where a session's bytes go; the emulator (if any) lives as long as the session.
 enum Target {
     Emulated(Box<Transport<EmulatedPort>>),
-    Serial(Transport<SerialPort>, Option<PtyEmulator>),
+    Serial(Box<Transport<SerialPort>>, Option<Box<PtyEmulator>>),
     None,
 }
 
@@ -218,12 +219,12 @@ fn session(
     let mut target = if s.target.no_port {
         Target::None
     } else if let Some(path) = &s.target.port {
-        Target::Serial(Transport::new(SerialPort::open(path, flow)?), None)
+        Target::Serial(Box::new(Transport::new(SerialPort::open(path, flow)?)), None)
     } else if s.target.pty_emulator {
         let emulator = PtyEmulator::start().context("cannot start the SSC-32 emulator")?;
         let port = SerialPort::open(emulator.path(), flow)
             .with_context(|| format!("cannot open the emulator's pty {}", emulator.path()))?;
-        Target::Serial(Transport::new(port), Some(emulator))
+        Target::Serial(Box::new(Transport::new(port)), Some(Box::new(emulator)))
     } else {
         Target::Emulated(Box::new(Transport::new(EmulatedPort::new())))
     };
