@@ -15,7 +15,7 @@
 //! | 8, 12 | `cycle/place-right`, `cycle/place-left` | double | it comes down |
 //!
 //! then poses 5–12 again for every further cycle, then `close/…`: shift over the front foot, lift
-//! the back foot, bring it alongside, place it, centre the hip, raise it to the standing height.
+//! the back foot, bring it alongside, place it, centre the hip (at walking height).
 //!
 //! Wherever one foot will carry (or carries) the robot, the hip is placed so that the centre of
 //! mass projects onto the centre of that foot's sole: a fixed-point iteration on the hip's x and y
@@ -269,7 +269,9 @@ pub fn plan_walk(robot: &Robot, params: &WalkParams) -> Result<Vec<PlannedPose>,
     planner.pose("close/shift-left", Support::Double, HipRule::Over { foot: Side::Left })?;
     let gap = planner.feet.left[0] - planner.feet.right[0];
     planner.step("close", Side::Right, gap, true)?;
+    // The walk ends centred at walking height, feet together. It does not stretch back to the
+    // standing height: a fully stretched leg sits on the knee's range limit with a single exact
+    // solution, where the GA converges slowly or not at all (seen: pose "raise-hip", seed 3).
     planner.pose("close/centre-hip", Support::Double, HipRule::Centred { height_m: hip_height_m })?;
-    planner.pose("close/raise-hip", Support::Double, HipRule::Centred { height_m: standing_m })?;
     Ok(planner.poses)
 }

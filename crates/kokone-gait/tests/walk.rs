@@ -7,7 +7,7 @@ use kokone_model::{Robot, Side};
 fn the_thesis_walk_has_4_init_poses_8_per_cycle_and_a_closing() {
     let robot = Robot::kokone();
     let plan = plan_walk(&robot, &WalkParams::default()).unwrap();
-    assert_eq!(plan.len(), 4 + 8 * 2 + 6);
+    assert_eq!(plan.len(), 4 + 8 * 2 + 5);
     let phases: Vec<&str> = plan.iter().map(|p| p.phase.as_str()).collect();
     assert_eq!(&phases[..4], ["init/lower-hip", "init/shift-right", "init/half-step-left", "init/place-left"]);
     assert_eq!(
@@ -24,14 +24,17 @@ fn the_thesis_walk_has_4_init_poses_8_per_cycle_and_a_closing() {
         ]
     );
     assert_eq!(phases[12..20], phases[4..12], "the cycle repeats");
-    assert_eq!(phases.last(), Some(&"close/raise-hip"));
+    assert_eq!(
+        &phases[20..],
+        ["close/shift-left", "close/lift-right", "close/swing-right", "close/place-right", "close/centre-hip"]
+    );
     // The thesis waits 800 ms per pose.
     assert!(plan.iter().all(|p| p.duration_s == 0.8));
     // Each cycle advances each foot by one step; the walk ends with the feet together.
     let last = plan.last().unwrap();
     let (r, l) = (last.world_from_right_foot.translation.vector, last.world_from_left_foot.translation.vector);
     assert!((r.x - 0.05).abs() < 1e-12 && (l.x - 0.05).abs() < 1e-12, "{r} {l}");
-    assert!((last.world_from_hip.translation.z - robot.neutral_hip_height_m()).abs() < 1e-12);
+    assert!((last.world_from_hip.translation.z - (robot.neutral_hip_height_m() - 0.01)).abs() < 1e-12);
 }
 
 #[test]

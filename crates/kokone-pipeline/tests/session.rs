@@ -1,0 +1,208 @@
+//! Recorded sessions end to end in memory: schemas, kinematics, determinism, refusals, crashes.
+
+use std::collections::BTreeMap;
+use std::io::Cursor;
+
+use kokone_ga::GaOptions;
+use kokone_gait::{PlannedPose, WalkParams, plan_walk};
+use kokone_log::messages::{IkSolution, PlanTarget, Ssc32Command};
+use kokone_log::{Recorder, Recording, Topic};
+use kokone_model::{Robot, Side};
+use kokone_pipeline::{NoControl, PipelineError, SessionConfig, Solver, record_header, run};
+use kokone_ssc32::{Calibration, EmulatedPort, MockPort, Port, Ssc32Error, Transport};
+
+fn setup() -> (Robot, Calibration, Vec<PlannedPose>) {
+    let robot = Robot::kokone();
+    let calibration = Calibration::kokone(robot.description()).unwrap();
+    let plan = plan_walk(&robot, &WalkParams::default()).unwrap();
+    (robot, calibration, plan)
+}
+
+fn params(plan: &[PlannedPose], solver: &Solver) -> kokone_log::messages::PlanParams {
+    kokone_log::messages::PlanParams {
+        source: "walk".into(),
+        walk: Some(serde_json::to_value(WalkParams::default()).unwrap()),
+        targets_name: None,
+        keyframes: None,
+        poses: plan.len() as u32,
+        solver: solver.name().into(),
+        ga: None,
+        min_margin_m: 0.002,
+        port: "emulator".into(),
+        send_unconverged: false,
+    }
+}
+
+/// Records a session into memory; returns the file and the session's result.
+fn record<P: Port>(
+    plan: &[PlannedPose],
+    config: &SessionConfig,
+    transport: Option<&mut Transport<P>>,
+) -> (Vec<u8>, Result<kokone_pipeline::Summary, PipelineError>) {
+    let (robot, calibration, _) = setup();
+    let mut recorder =
+        Recorder::new(Cursor::new(Vec::new()), &BTreeMap::from([("test".to_string(), "1".to_string())])).unwrap();
+    record_header(&mut recorder, &robot, &calibration, &params(plan, &config.solver), 0).unwrap();
+    let result = run(&robot, &calibration, plan, config, &mut recorder, transport, &mut NoControl);
+    (recorder.finish().unwrap().into_inner(), result)
+}
+
+fn walk_recording(solver: Solver) -> (Recording, EmulatedPort) {
+    let (_, _, plan) = setup();
+    let mut t = Transport::new(EmulatedPort::new());
+    let (bytes, result) = record(&plan, &SessionConfig { solver, ..SessionConfig::default() }, Some(&mut t));
+    result.unwrap();
+    (kokone_log::read(&bytes).unwrap(), t.port().clone())
+}
+
+fn small_ga() -> Solver {
+    Solver::Ga(GaOptions { seed: 3, ..GaOptions::default() })
+}
+
+#[test]
+fn every_message_validates_against_its_schema_in_schemas() {
+    let (rec, _) = walk_recording(small_ga());
+    assert!(rec.complete);
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schemas");
+    let mut validators = BTreeMap::new();
+    for topic in Topic::ALL {
+        let text = std::fs::read_to_string(root.join(topic.schema_file())).unwrap();
+        assert_eq!(text, topic.schema_text(), "{}: the recording embeds the file in schemas/", topic.name());
+        let schema: serde_json::Value = serde_json::from_str(&text).unwrap();
+        validators.insert(topic, jsonschema::validator_for(&schema).unwrap());
+    }
+    let mut seen = BTreeMap::new();
+    for m in &rec.messages {
+        let topic = m.kokone_topic().unwrap();
+        let value = m.json().unwrap();
+        let errors: Vec<String> =
+            validators[&topic].iter_errors(&value).map(|e| format!("{} at {}", e, e.instance_path())).collect();
+        assert!(errors.is_empty(), "{} message {}: {errors:?}", m.topic, m.sequence);
+        *seen.entry(topic).or_insert(0) += 1;
+    }
+    for topic in Topic::ALL {
+        assert!(seen.contains_key(&topic) || topic == Topic::Ssc32Rx, "{} has messages", topic.name());
+    }
+    assert!(seen[&Topic::GaGeneration] > 50, "every GA generation is recorded");
+    assert_eq!(seen[&Topic::IkSolution], 50, "25 poses × 2 legs");
+}
+
+#[test]
+fn every_solution_reproduces_its_planned_feet_and_every_margin_is_positive() {
+    for (solver, tolerance_m) in [(Solver::Analytic, 1e-9), (small_ga(), 2e-5)] {
+        let (rec, _) = walk_recording(solver);
+        let robot = Robot::kokone();
+        let targets: Vec<PlanTarget> = rec.on(Topic::PlanTargets).map(|m| m.decode().unwrap()).collect();
+        assert_eq!(targets.len(), 25);
+        for t in &targets {
+            assert!(t.stability_margin_m > 0.0, "pose {}: {}", t.pose_index, t.stability_margin_m);
+        }
+        for m in rec.on(Topic::IkSolution) {
+            let s: IkSolution = m.decode().unwrap();
+            let t = &targets[s.pose_index as usize];
+            let hip = t.hip.to_isometry().unwrap();
+            let foot = if s.leg == Side::Right { t.right_foot } else { t.left_foot }.to_isometry().unwrap();
+            let leg = robot.leg(s.leg);
+            assert!(leg.check_range(&s.joints_rad).is_ok());
+            let (dp, _) = kokone_model::frames::pose_error(&(hip * leg.hip_from_foot(&s.joints_rad)), &foot);
+            assert!(dp < tolerance_m, "pose {} {}: {} {dp} m", s.pose_index, s.leg, s.solver);
+            assert!(s.converged);
+        }
+    }
+}
+
+#[test]
+fn the_emulator_received_exactly_the_recorded_commands_in_order() {
+    let (rec, port) = walk_recording(Solver::Analytic);
+    let commands: Vec<Ssc32Command> = rec.on(Topic::Ssc32Command).map(|m| m.decode().unwrap()).collect();
+    let tx: Vec<u8> =
+        rec.on(Topic::Ssc32Tx).flat_map(|m| m.decode::<kokone_log::messages::SerialBytes>().unwrap().bytes).collect();
+    assert_eq!(tx, port.board().received_bytes(), "/ssc32/tx is what the board received");
+    let frames: Vec<u8> = commands.iter().flat_map(|c| c.ascii.bytes()).collect();
+    let moves: Vec<u8> = port
+        .board()
+        .received()
+        .iter()
+        .flat_map(|r| r.bytes.clone())
+        .collect::<Vec<u8>>()
+        .split(|&b| b == b'\r')
+        .filter(|l| l.starts_with(b"#"))
+        .flat_map(|l| l.iter().copied().chain([b'\r']))
+        .collect();
+    assert_eq!(moves, frames, "the move lines are the /ssc32/command bytes, in order");
+    assert!(port.board().errors().is_empty());
+    assert!(rec.on(Topic::Ssc32Rx).count() > 0, "the Q answers are recorded");
+}
+
+#[test]
+fn offline_recordings_are_deterministic() {
+    let (_, _, plan) = setup();
+    let run_once = || {
+        let mut t = Transport::new(EmulatedPort::new());
+        record(&plan, &SessionConfig { solver: small_ga(), ..SessionConfig::default() }, Some(&mut t)).0
+    };
+    assert_eq!(run_once(), run_once(), "same inputs and seed, same bytes");
+}
+
+#[test]
+fn an_unconverged_ga_sends_nothing_for_that_pose() {
+    let (_, _, plan) = setup();
+    let solver = Solver::Ga(GaOptions { max_generations: 2, max_restarts: 0, ..GaOptions::default() });
+    let mut t = Transport::new(EmulatedPort::new());
+    let (bytes, result) = record(&plan, &SessionConfig { solver, ..SessionConfig::default() }, Some(&mut t));
+    assert!(matches!(result, Err(PipelineError::NotConverged { pose: 0, leg: Side::Right, .. })), "{result:?}");
+    assert!(t.port().board().received().is_empty(), "nothing reached the port");
+    let rec = kokone_log::read(&bytes).unwrap();
+    assert_eq!(rec.on(Topic::Ssc32Command).count(), 0);
+    let log: Vec<String> =
+        rec.on(Topic::Log).map(|m| m.json().unwrap()["message"].as_str().unwrap().to_string()).collect();
+    assert!(log[0].contains("did not converge"), "{log:?}");
+    // With the user's consent, it is sent.
+    let solver = Solver::Ga(GaOptions { max_generations: 2, max_restarts: 0, ..GaOptions::default() });
+    let mut t = Transport::new(EmulatedPort::new());
+    let (_, result) =
+        record(&plan[..1], &SessionConfig { solver, send_unconverged: true, ..SessionConfig::default() }, Some(&mut t));
+    assert!(result.is_ok());
+    assert!(!t.port().board().received().is_empty());
+}
+
+#[test]
+fn a_vanishing_port_stops_the_session_and_keeps_the_recording() {
+    let (_, _, plan) = setup();
+    let mut port = MockPort::new();
+    port.answer(&[b'.'; 64]);
+    port.vanish_after_writes(6); // three poses: a frame and a Q each
+    let mut t = Transport::new(port);
+    let (bytes, result) = record(&plan, &SessionConfig::default(), Some(&mut t));
+    match result {
+        Err(PipelineError::Ssc32 { pose: 3, source: Ssc32Error::PortVanished { .. } }) => {}
+        other => panic!("{other:?}"),
+    }
+    let rec = kokone_log::read(&bytes).unwrap();
+    assert!(rec.complete, "the recording is closed properly");
+    assert_eq!(rec.on(Topic::Ssc32Tx).count(), 6);
+    assert_eq!(rec.on(Topic::PlanTargets).count(), 4, "poses 0–3 were planned");
+    let last_log = rec.on(Topic::Log).last().unwrap().json().unwrap();
+    assert_eq!(last_log["level"], 4);
+    assert!(last_log["message"].as_str().unwrap().contains("vanished"));
+}
+
+#[test]
+fn a_cut_recording_keeps_every_message_of_its_flushed_poses() {
+    let (_, _, plan) = setup();
+    let mut t = Transport::new(EmulatedPort::new());
+    let (bytes, _) = record(&plan, &SessionConfig::default(), Some(&mut t));
+    let whole = kokone_log::read(&bytes).unwrap();
+    let mut last = 0;
+    for cut in (64..bytes.len()).step_by(997) {
+        let part = kokone_log::read(&bytes[..cut]).unwrap();
+        assert!(!part.complete);
+        // A prefix of the whole, in order, growing with the cut.
+        assert_eq!(part.messages[..], whole.messages[..part.messages.len()], "cut at {cut}");
+        assert!(part.messages.len() >= last);
+        last = part.messages.len();
+    }
+    // Chunks end at every pose: cutting just before the footer loses nothing.
+    let part = kokone_log::read(&bytes[..bytes.len() - 200]).unwrap();
+    assert_eq!(part.messages.len(), whole.messages.len());
+}
