@@ -27,6 +27,7 @@ CHANNELS = {
     "/scene": "foxglove.SceneUpdate",
     "/joint_states": "foxglove.JointStates",
     "/log": "foxglove.Log",
+    "/replay/frame": "kokone.ReplayFrame",
 }
 
 

@@ -9,14 +9,18 @@
 //! - [`recorder`]: the writer (zstd chunks; a flush ends a chunk, so a crash loses at most what
 //!   came after the last flush), generic over any `Write + Seek`.
 //! - [`reader`]: reads every complete message of a whole, truncated or damaged recording.
+//! - [`diff`]: compares two recordings channel by channel; [`recover`]: rewrites what a damaged
+//!   recording still holds into a valid, indexed file.
 //!
 //! No files are opened here: the binary hands the recorder its output.
 
+pub mod diff;
 mod error;
 pub mod foxglove;
 pub mod messages;
 pub mod reader;
 pub mod recorder;
+pub mod recover;
 pub mod topic;
 
 pub use error::LogError;

@@ -16,6 +16,8 @@ pub struct PlanParams {
     pub walk: Option<serde_json::Value>,
     /// The targets file's name, for scripted motions.
     pub targets_name: Option<String>,
+    /// The whole targets file, for scripted motions (so that `--from plan` can re-plan).
+    pub targets: Option<serde_json::Value>,
     /// The number of keyframes, for scripted motions.
     pub keyframes: Option<u32>,
     /// Poses in the plan.
@@ -172,4 +174,22 @@ pub fn bytes_as_text(bytes: &[u8]) -> String {
         }
     }
     s
+}
+
+/// `/replay/frame` (`kokone.ReplayFrame`), once per frame a replay sent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplayFrame {
+    /// The recorded pose.
+    pub pose_index: u32,
+    /// Which pass of `--loop`.
+    pub loop_index: u32,
+    /// When it was due, seconds from the replay's start.
+    pub scheduled_s: f64,
+    /// When it was sent (the port clock).
+    pub sent_s: f64,
+    /// `sent_s − scheduled_s`.
+    pub jitter_s: f64,
+    /// Bytes sent.
+    pub bytes_len: u32,
 }

@@ -61,8 +61,8 @@ pub struct Recording {
     pub messages: Vec<RecordedMessage>,
     /// Channels as declared: (topic, schema name, message encoding), by channel id.
     pub channels: BTreeMap<u16, (String, String, String)>,
-    /// Schema texts by schema name.
-    pub schemas: BTreeMap<String, Vec<u8>>,
+    /// Schemas by name: (encoding, text).
+    pub schemas: BTreeMap<String, (String, Vec<u8>)>,
     /// Metadata records by name.
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
     /// Attachments.
@@ -106,7 +106,7 @@ pub fn read(bytes: &[u8]) -> Result<Recording, LogError> {
         match record {
             Record::Schema { header, data } => {
                 schema_names.insert(header.id, header.name.clone());
-                rec.schemas.insert(header.name, data.into_owned());
+                rec.schemas.insert(header.name, (header.encoding, data.into_owned()));
             }
             Record::Channel(c) => {
                 let schema = schema_names.get(&c.schema_id).cloned().unwrap_or_default();

@@ -29,11 +29,13 @@ pub enum Topic {
     JointStates,
     /// `/log`, per event.
     Log,
+    /// `/replay/frame`, per frame a replay sent.
+    ReplayFrame,
 }
 
 impl Topic {
     /// Every topic, in channel-id order.
-    pub const ALL: [Topic; 13] = [
+    pub const ALL: [Topic; 14] = [
         Topic::RobotDescription,
         Topic::Calibration,
         Topic::PlanParams,
@@ -47,6 +49,7 @@ impl Topic {
         Topic::Scene,
         Topic::JointStates,
         Topic::Log,
+        Topic::ReplayFrame,
     ];
 
     /// The MCAP topic.
@@ -65,6 +68,7 @@ impl Topic {
             Topic::Scene => "/scene",
             Topic::JointStates => "/joint_states",
             Topic::Log => "/log",
+            Topic::ReplayFrame => "/replay/frame",
         }
     }
 
@@ -88,6 +92,7 @@ impl Topic {
             Topic::Scene => "foxglove.SceneUpdate",
             Topic::JointStates => "foxglove.JointStates",
             Topic::Log => "foxglove.Log",
+            Topic::ReplayFrame => "kokone.ReplayFrame",
         }
     }
 
@@ -106,6 +111,7 @@ impl Topic {
             Topic::Scene => "foxglove/SceneUpdate.schema.json",
             Topic::JointStates => "foxglove/JointStates.schema.json",
             Topic::Log => "foxglove/Log.schema.json",
+            Topic::ReplayFrame => "replay-frame.schema.json",
         }
     }
 
@@ -129,6 +135,7 @@ impl Topic {
             Topic::Scene => schema!("foxglove/SceneUpdate.schema.json"),
             Topic::JointStates => schema!("foxglove/JointStates.schema.json"),
             Topic::Log => schema!("foxglove/Log.schema.json"),
+            Topic::ReplayFrame => schema!("replay-frame.schema.json"),
         }
     }
 }

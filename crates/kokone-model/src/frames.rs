@@ -223,6 +223,13 @@ impl PoseJson {
             return None;
         }
         let p = self.position;
-        Some(Isometry3::from_parts(Translation3::new(p.x, p.y, p.z), UnitQuaternion::from_quaternion(q)))
+        // A quaternion that is already unit (as written by `From<&Isometry3>`) is taken as it
+        // is, so that a pose survives a JSON round trip bit for bit.
+        let rotation = if (norm - 1.0).abs() < 1e-12 {
+            UnitQuaternion::new_unchecked(q)
+        } else {
+            UnitQuaternion::from_quaternion(q)
+        };
+        Some(Isometry3::from_parts(Translation3::new(p.x, p.y, p.z), rotation))
     }
 }

@@ -18,6 +18,8 @@
 
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
+
+pub mod replay;
 use std::time::Duration;
 
 use kokone_ga::{GaOptions, GenerationReport, Observer};
@@ -90,10 +92,24 @@ pub trait Control {
     fn should_stop(&mut self) -> bool {
         false
     }
+    /// Polled by a replay while it waits; `true` holds it (the schedule resumes where it
+    /// paused). Walks do not pause: their poses are a statically stable sequence in time.
+    fn paused(&mut self) -> bool {
+        false
+    }
     /// Every GA generation, for a progress display.
     fn generation(&mut self, _report: &GenerationReport) {}
     /// After every pose.
     fn pose_done(&mut self, _pose: &PlannedPose) {}
+}
+
+/// A recorded IK stage, to re-run only the stages after it (`replay --from encode`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GivenIk {
+    /// The recorded `/ik/ga/generation` messages of the pose, as JSON bytes.
+    pub generations: Vec<Vec<u8>>,
+    /// The recorded `/ik/solution` of each leg, right then left.
+    pub solutions: [IkSolution; 2],
 }
 
 /// A control that never stops and shows nothing.
@@ -211,12 +227,15 @@ pub fn log_line<W: Write + Seek>(
 }
 
 /// Runs a plan. With `transport: None` nothing is sent (plan, IK and encoding are still
-/// recorded). The caller writes the header first ([`record_header`]) and finishes the recorder
-/// after, whatever this returns.
+/// recorded). With `given`, one entry per pose, the IK stage is not run: its recorded messages
+/// are written again and its joints are encoded. The caller writes the header first
+/// ([`record_header`]) and finishes the recorder after, whatever this returns.
+#[allow(clippy::too_many_arguments, reason = "the stages' inputs, each distinct")]
 pub fn run<W: Write + Seek, P: Port>(
     robot: &Robot,
     calibration: &Calibration,
     plan: &[PlannedPose],
+    given: Option<&[GivenIk]>,
     config: &SessionConfig,
     recorder: &mut Recorder<W>,
     mut transport: Option<&mut Transport<P>>,
@@ -230,10 +249,12 @@ pub fn run<W: Write + Seek, P: Port>(
     let ns = |s: f64| config.base_time_ns + (s * 1e9).round() as u64;
     for pose in plan {
         let t = ns(start_s);
+        let given_pose = given.and_then(|g| g.get(pose.index as usize));
         let result = run_pose(
             robot,
             calibration,
             pose,
+            given_pose,
             config,
             recorder,
             transport.as_deref_mut(),
@@ -303,6 +324,7 @@ fn run_pose<W: Write + Seek, P: Port>(
     robot: &Robot,
     calibration: &Calibration,
     pose: &PlannedPose,
+    given: Option<&GivenIk>,
     config: &SessionConfig,
     recorder: &mut Recorder<W>,
     transport: Option<&mut Transport<P>>,
@@ -324,8 +346,24 @@ fn run_pose<W: Write + Seek, P: Port>(
     for (k, side) in Side::BOTH.into_iter().enumerate() {
         let leg = robot.leg(side);
         let target = pose.hip_from_foot(side);
-        let solution = match &config.solver {
-            Solver::Analytic => {
+        if let Some(g) = given {
+            if k == 0 {
+                for data in &g.generations {
+                    recorder.write_raw(Topic::GaGeneration, t, data)?;
+                }
+            }
+        }
+        let solution = match (&config.solver, given) {
+            (_, Some(g)) => {
+                let s = g.solutions[k].clone();
+                if s.solver == "ga" {
+                    summary.ga_solves += 1;
+                    summary.ga_converged += u32::from(s.converged);
+                    summary.ga_generations += u64::from(s.generations);
+                }
+                s
+            }
+            (Solver::Analytic, None) => {
                 let q = leg.ik_nearest(&target, &reference[k]).map_err(|source| PipelineError::Ik {
                     pose: index,
                     leg: side,
@@ -346,7 +384,7 @@ fn run_pose<W: Write + Seek, P: Port>(
                     restarts: 0,
                 }
             }
-            Solver::Ga(options) => {
+            (Solver::Ga(options), None) => {
                 let options = GaOptions { seed: ga_seed(options.seed, index, side), ..*options };
                 let mut observer =
                     GaRecorder { recorder: &mut *recorder, time_ns: t, control: &mut *control, error: None };
@@ -617,8 +655,11 @@ fn record_robot<W: Write + Seek>(
         let sole = foot * nalgebra::Translation3::new(d.sole_centre_in_foot_m[0], d.sole_centre_in_foot_m[1], 0.002);
         feet.push(SizedPrimitive { pose: fox_pose(&sole), size: v3(d.length_m, d.width_m, 0.004), color: BLUE });
     }
-    for (name, a) in &pose.other_joints_rad {
-        states.push(JointState { name: name.clone(), position: *a });
+    // In the description's order, whatever order the plan lists them in.
+    for j in &robot.description().other_joints {
+        if let Some((_, a)) = pose.other_joints_rad.iter().find(|(n, _)| *n == j.name) {
+            states.push(JointState { name: j.name.clone(), position: *a });
+        }
     }
     recorder.write(Topic::JointStates, t, &JointStates { timestamp: time, joints: states })?;
     recorder.write(Topic::Tf, t, &FrameTransforms { transforms })?;

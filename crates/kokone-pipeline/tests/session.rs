@@ -23,6 +23,7 @@ fn params(plan: &[PlannedPose], solver: &Solver) -> kokone_log::messages::PlanPa
         source: "walk".into(),
         walk: Some(serde_json::to_value(WalkParams::default()).unwrap()),
         targets_name: None,
+        targets: None,
         keyframes: None,
         poses: plan.len() as u32,
         solver: solver.name().into(),
@@ -43,7 +44,7 @@ fn record<P: Port>(
     let mut recorder =
         Recorder::new(Cursor::new(Vec::new()), &BTreeMap::from([("test".to_string(), "1".to_string())])).unwrap();
     record_header(&mut recorder, &robot, &calibration, &params(plan, &config.solver), 0).unwrap();
-    let result = run(&robot, &calibration, plan, config, &mut recorder, transport, &mut NoControl);
+    let result = run(&robot, &calibration, plan, None, config, &mut recorder, transport, &mut NoControl);
     (recorder.finish().unwrap().into_inner(), result)
 }
 
@@ -81,7 +82,7 @@ fn every_message_validates_against_its_schema_in_schemas() {
         *seen.entry(topic).or_insert(0) += 1;
     }
     for topic in Topic::ALL {
-        assert!(seen.contains_key(&topic) || topic == Topic::Ssc32Rx, "{} has messages", topic.name());
+        assert!(seen.contains_key(&topic) || topic == Topic::ReplayFrame, "{} has messages", topic.name());
     }
     assert!(seen[&Topic::GaGeneration] > 50, "every GA generation is recorded");
     assert_eq!(seen[&Topic::IkSolution], 50, "25 poses × 2 legs");

@@ -207,12 +207,18 @@ pub struct MockPort {
     now: Duration,
     vanish_after_writes: Option<usize>,
     writes: usize,
+    idle: bool,
 }
 
 impl MockPort {
     /// An empty mock.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// A mock that answers every `Q` with `.` (a board whose moves are always done).
+    pub fn idle_board() -> Self {
+        MockPort { idle: true, ..Self::default() }
     }
 
     /// Queues bytes the "board" will answer.
@@ -242,6 +248,9 @@ impl Port for MockPort {
         }
         self.writes += 1;
         self.written.extend_from_slice(bytes);
+        if self.idle && bytes == b"Q\r" {
+            self.answers.push_back(b'.');
+        }
         self.now += BYTE_TIME * bytes.len() as u32;
         Ok(())
     }

@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand};
 mod bench_ga;
 mod kinematics;
 mod pose_arg;
+mod replay_cmd;
 mod session;
 mod ssc32_cmd;
 
@@ -49,6 +50,12 @@ enum Command {
     Run(session::RunArgs),
     /// Print a recording's channels, message counts, time range and session metadata.
     Inspect(session::InspectArgs),
+    /// Re-send a recording's SSC-32 frames on their schedule, or re-run its stages (--from).
+    Replay(replay_cmd::ReplayArgs),
+    /// Compare two recordings channel by channel (exit 0 equal, 1 different, 2 error).
+    Diff(replay_cmd::DiffArgs),
+    /// Salvage the complete messages of a truncated recording into a valid file.
+    Recover(replay_cmd::RecoverArgs),
     /// Print the robot description in use (JSON).
     Robot,
     /// Print the SSC-32 calibration in use (JSON).
@@ -70,6 +77,8 @@ enum BenchCommand {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // `diff` keeps 1 for "different", so its errors exit 2 (as diff(1) does).
+    let error_code = if matches!(cli.command, Command::Diff(_)) { 2 } else { 1 };
     match run(cli) {
         Ok(code) => code,
         Err(error) => {
@@ -77,7 +86,7 @@ fn main() -> ExitCode {
             {
                 eprintln!("kokone: error: {error:#}");
             }
-            ExitCode::FAILURE
+            ExitCode::from(error_code)
         }
     }
 }
@@ -101,6 +110,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             session::run(&robot, &calibration, &args)
         }
         Command::Inspect(args) => session::inspect(&args),
+        Command::Replay(args) => {
+            let calibration = ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?;
+            replay_cmd::replay(&robot, &calibration, &args)
+        }
+        Command::Diff(args) => replay_cmd::diff(&args),
+        Command::Recover(args) => replay_cmd::recover(&args),
         Command::Stand(args) => {
             let calibration = ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?;
             ssc32_cmd::stand(&robot, &calibration, &args)

@@ -17,10 +17,10 @@ use kokone_gait::{PlannedPose, TargetsFile, WalkParams};
 use kokone_log::messages::PlanParams;
 use kokone_log::{Recorder, Topic};
 use kokone_model::Robot;
-use kokone_pipeline::{Control, PipelineError, SessionConfig, Solver, Summary};
+use kokone_pipeline::{Control, GivenIk, PipelineError, SessionConfig, Solver, Summary};
 use kokone_ssc32::emulator::PtyEmulator;
 use kokone_ssc32::transport::FlowControl;
-use kokone_ssc32::{Calibration, EmulatedPort, Port as _, SerialPort, SpeedPolicy, Transport};
+use kokone_ssc32::{Calibration, EmulatedPort, MockPort, Port as _, SerialPort, SpeedPolicy, Transport};
 use serde::Serialize;
 
 use crate::kinematics::{GaArgs, SolverArg, print_json, warn};
@@ -39,6 +39,9 @@ pub struct TargetArgs {
     /// Send nothing: plan, solve and encode only.
     #[arg(long)]
     no_port: bool,
+    /// Send to an in-memory mock port that records the bytes and answers `Q` with `.`.
+    #[arg(long, conflicts_with_all = ["port", "pty_emulator", "no_port"])]
+    mock: bool,
     /// Serial flow control (with --port or --pty-emulator).
     #[arg(long, value_enum, default_value = "none")]
     flow_control: FlowArg,
@@ -128,6 +131,7 @@ pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs) -> anyhow
         source: "walk".into(),
         walk: Some(serde_json::to_value(params)?),
         targets_name: None,
+        targets: None,
         keyframes: None,
         poses: plan.len() as u32,
         solver: String::new(),
@@ -136,7 +140,7 @@ pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs) -> anyhow
         port: String::new(),
         send_unconverged: s.send_unconverged,
     };
-    session(robot, calibration, &plan, plan_params, s)
+    session(robot, calibration, &plan, plan_params, &s.setup())
 }
 
 pub fn run(robot: &Robot, calibration: &Calibration, args: &RunArgs) -> anyhow::Result<ExitCode> {
@@ -151,6 +155,7 @@ pub fn run(robot: &Robot, calibration: &Calibration, args: &RunArgs) -> anyhow::
         source: "targets".into(),
         walk: None,
         targets_name: Some(file.name.clone()),
+        targets: Some(serde_json::to_value(&file)?),
         keyframes: Some(file.keyframes.len() as u32),
         poses: plan.len() as u32,
         solver: String::new(),
@@ -159,7 +164,7 @@ pub fn run(robot: &Robot, calibration: &Calibration, args: &RunArgs) -> anyhow::
         port: String::new(),
         send_unconverged: args.session.send_unconverged,
     };
-    session(robot, calibration, &plan, plan_params, &args.session)
+    session(robot, calibration, &plan, plan_params, &args.session.setup())
 }
 
 /// Stops on Ctrl-C; shows the GA's progress.
@@ -193,51 +198,88 @@ fn default_out() -> PathBuf {
 }
 
 /// Where a session's bytes go; the emulator (if any) lives as long as the session.
-enum Target {
+pub enum Target {
     Emulated(Box<Transport<EmulatedPort>>),
+    Mock(Box<Transport<MockPort>>),
     Serial(Box<Transport<SerialPort>>, Option<Box<PtyEmulator>>),
     None,
 }
 
-fn session(
-    robot: &Robot,
-    calibration: &Calibration,
-    plan: &[PlannedPose],
-    mut params: PlanParams,
-    s: &SessionArgs,
-) -> anyhow::Result<ExitCode> {
-    let solver = match s.solver {
-        SolverArg::Analytic => Solver::Analytic,
-        SolverArg::Ga => Solver::Ga(s.ga.options()),
-    };
-    params.solver = solver.name().into();
-    params.ga = match &solver {
-        Solver::Ga(o) => Some(serde_json::to_value(o)?),
-        Solver::Analytic => None,
-    };
-    let flow = FlowControl::from(s.target.flow_control);
-    let mut target = if s.target.no_port {
+/// Everything a recorded session needs besides its plan.
+pub struct Setup<'a> {
+    pub solver: Solver,
+    pub seed: u64,
+    pub send_unconverged: bool,
+    pub stretch_time: bool,
+    pub out: Option<PathBuf>,
+    pub target: &'a TargetArgs,
+    pub progress: bool,
+    /// The recorded IK stage, when only the stages after it are re-run.
+    pub given: Option<&'a [GivenIk]>,
+}
+
+impl SessionArgs {
+    fn setup(&self) -> Setup<'_> {
+        Setup {
+            solver: match self.solver {
+                SolverArg::Analytic => Solver::Analytic,
+                SolverArg::Ga => Solver::Ga(self.ga.options()),
+            },
+            seed: self.ga.seed,
+            send_unconverged: self.send_unconverged,
+            stretch_time: self.stretch_time,
+            out: self.out.clone(),
+            target: &self.target,
+            progress: self.ga.progress,
+            given: None,
+        }
+    }
+}
+
+/// Opens where a session's bytes go.
+pub fn open_target(t: &TargetArgs) -> anyhow::Result<Target> {
+    let flow = FlowControl::from(t.flow_control);
+    Ok(if t.no_port {
         Target::None
-    } else if let Some(path) = &s.target.port {
+    } else if t.mock {
+        Target::Mock(Box::new(Transport::new(MockPort::idle_board())))
+    } else if let Some(path) = &t.port {
         Target::Serial(Box::new(Transport::new(SerialPort::open(path, flow)?)), None)
-    } else if s.target.pty_emulator {
+    } else if t.pty_emulator {
         let emulator = PtyEmulator::start().context("cannot start the SSC-32 emulator")?;
         let port = SerialPort::open(emulator.path(), flow)
             .with_context(|| format!("cannot open the emulator's pty {}", emulator.path()))?;
         Target::Serial(Box::new(Transport::new(port)), Some(Box::new(emulator)))
     } else {
         Target::Emulated(Box::new(Transport::new(EmulatedPort::new())))
+    })
+}
+
+pub fn session(
+    robot: &Robot,
+    calibration: &Calibration,
+    plan: &[PlannedPose],
+    mut params: PlanParams,
+    s: &Setup<'_>,
+) -> anyhow::Result<ExitCode> {
+    let solver = s.solver;
+    params.solver = solver.name().into();
+    params.ga = match &solver {
+        Solver::Ga(o) => Some(serde_json::to_value(o)?),
+        Solver::Analytic => None,
     };
+    let mut target = open_target(s.target)?;
     params.port = match &target {
         Target::Emulated(_) => "emulator (virtual clock)".into(),
         Target::Serial(t, Some(_)) => format!("emulator on {}", t.port().name()),
         Target::Serial(t, None) => t.port().name().to_string(),
+        Target::Mock(_) => "mock".into(),
         Target::None => "none".into(),
     };
     // Offline (virtual clock) recordings start at t = 0 so that they are reproducible; real-time
     // ones carry the wall clock.
     let base_time_ns = match &target {
-        Target::Emulated(_) | Target::None => 0,
+        Target::Emulated(_) | Target::Mock(_) | Target::None => 0,
         Target::Serial(..) => SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64),
     };
     let config = SessionConfig {
@@ -255,7 +297,7 @@ fn session(
     metadata.insert("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "));
     metadata.insert("robot".to_string(), robot.description().name.clone());
     metadata.insert("solver".to_string(), params.solver.clone());
-    metadata.insert("seed".to_string(), s.ga.seed.to_string());
+    metadata.insert("seed".to_string(), s.seed.to_string());
     metadata.insert("port".to_string(), params.port.clone());
     metadata.insert("parameters".to_string(), serde_json::to_string(&params)?);
     let mut recorder =
@@ -268,7 +310,7 @@ fn session(
         let stop = Arc::clone(&stop);
         ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst)).context("cannot install the Ctrl-C handler")?;
     }
-    let show = s.ga.progress || std::io::stderr().is_terminal();
+    let show = s.progress || std::io::stderr().is_terminal();
     let bar = if show { ProgressBar::new(plan.len() as u64) } else { ProgressBar::hidden() };
     bar.set_style(
         ProgressStyle::with_template("{bar:30} {pos}/{len} poses {msg}")
@@ -277,15 +319,19 @@ fn session(
     let mut control = CliControl { stop, bar };
     let result = match &mut target {
         Target::Emulated(t) => {
-            kokone_pipeline::run(robot, calibration, plan, &config, &mut recorder, Some(t), &mut control)
+            kokone_pipeline::run(robot, calibration, plan, s.given, &config, &mut recorder, Some(t), &mut control)
         }
         Target::Serial(t, _) => {
-            kokone_pipeline::run(robot, calibration, plan, &config, &mut recorder, Some(t), &mut control)
+            kokone_pipeline::run(robot, calibration, plan, s.given, &config, &mut recorder, Some(t), &mut control)
+        }
+        Target::Mock(t) => {
+            kokone_pipeline::run(robot, calibration, plan, s.given, &config, &mut recorder, Some(t), &mut control)
         }
         Target::None => kokone_pipeline::run::<_, EmulatedPort>(
             robot,
             calibration,
             plan,
+            s.given,
             &config,
             &mut recorder,
             None,

@@ -1,0 +1,96 @@
+//! Salvaging a truncated or unfinished recording into a valid, indexed file.
+
+use std::io::{Seek, Write};
+
+use serde::Serialize;
+
+use crate::error::{LogError, mcap_error};
+use crate::reader::Recording;
+use crate::recorder::PROFILE;
+
+/// What a recovery kept and lost.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RecoverReport {
+    /// Messages written to the new file.
+    pub messages: usize,
+    /// Channels declared.
+    pub channels: usize,
+    /// Attachments kept.
+    pub attachments: usize,
+    /// Metadata records kept.
+    pub metadata: usize,
+    /// Whether the source had its footer (nothing to recover).
+    pub source_complete: bool,
+    /// Where reading the source stopped, if it was damaged: the bytes after it are lost.
+    pub damage: Option<String>,
+}
+
+impl RecoverReport {
+    /// `mcap recover`'s exit codes: 0 all recovered, 3 some lost, 1 nothing recovered.
+    pub fn exit_code(&self) -> u8 {
+        match (&self.damage, self.messages) {
+            (_, 0) => 1,
+            (Some(_), _) => 3,
+            (None, _) => 0,
+        }
+    }
+}
+
+/// Writes every complete message, channel, schema, metadata and attachment of `source` into a
+/// new, finished recording (summary, indexes, footer). Sequence numbers and log times are kept.
+pub fn recover<W: Write + Seek>(source: &Recording, out: W) -> Result<(W, RecoverReport), LogError> {
+    let options = mcap::WriteOptions::new()
+        .profile(PROFILE)
+        .library(format!("kokone {} (recover)", env!("CARGO_PKG_VERSION")))
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(256 * 1024));
+    let mut writer = options.create(out).map_err(mcap_error("start"))?;
+    let mut schema_ids = std::collections::BTreeMap::new();
+    for (name, (encoding, data)) in &source.schemas {
+        let id = writer.add_schema(name, encoding, data).map_err(mcap_error("schema"))?;
+        schema_ids.insert(name.clone(), id);
+    }
+    let mut channel_ids = std::collections::BTreeMap::new();
+    for (topic, schema, encoding) in source.channels.values() {
+        let schema_id = schema_ids.get(schema).copied().unwrap_or(0);
+        let id = writer
+            .add_channel(schema_id, topic, encoding, &std::collections::BTreeMap::new())
+            .map_err(mcap_error("channel"))?;
+        channel_ids.insert(topic.clone(), id);
+    }
+    for (name, metadata) in &source.metadata {
+        writer
+            .write_metadata(&mcap::records::Metadata { name: name.clone(), metadata: metadata.clone() })
+            .map_err(mcap_error("metadata"))?;
+    }
+    for a in &source.attachments {
+        writer
+            .attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: a.name.clone(),
+                media_type: a.media_type.clone(),
+                data: std::borrow::Cow::Borrowed(&a.data),
+            })
+            .map_err(mcap_error("attachment"))?;
+    }
+    for m in &source.messages {
+        let header = mcap::records::MessageHeader {
+            channel_id: channel_ids[&m.topic],
+            sequence: m.sequence,
+            log_time: m.log_time_ns,
+            publish_time: m.log_time_ns,
+        };
+        writer.write_to_known_channel(&header, &m.data).map_err(mcap_error("write"))?;
+    }
+    writer.finish().map_err(mcap_error("finish"))?;
+    let report = RecoverReport {
+        messages: source.messages.len(),
+        channels: source.channels.len(),
+        attachments: source.attachments.len(),
+        metadata: source.metadata.len(),
+        source_complete: source.complete,
+        damage: source.damage.clone(),
+    };
+    Ok((writer.into_inner(), report))
+}
