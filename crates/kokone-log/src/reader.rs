@@ -71,6 +71,9 @@ pub struct Recording {
     pub damage: Option<String>,
     /// Whether the file ended with its footer (a complete recording).
     pub complete: bool,
+    /// Whether the data section's end was reached: every message the file held was read, even
+    /// if the summary after it is damaged.
+    pub data_end: bool,
 }
 
 impl Recording {
@@ -135,6 +138,7 @@ pub fn read(bytes: &[u8]) -> Result<Recording, LogError> {
                 data: data.into_owned(),
             }),
             Record::Footer(_) => rec.complete = true,
+            Record::DataEnd(_) => rec.data_end = true,
             _ => {}
         }
     }

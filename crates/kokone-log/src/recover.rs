@@ -23,15 +23,17 @@ pub struct RecoverReport {
     pub source_complete: bool,
     /// Where reading the source stopped, if it was damaged: the bytes after it are lost.
     pub damage: Option<String>,
+    /// Whether messages may have been lost (damage before the end of the data section).
+    pub lost_some: bool,
 }
 
 impl RecoverReport {
     /// `mcap recover`'s exit codes: 0 all recovered, 3 some lost, 1 nothing recovered.
     pub fn exit_code(&self) -> u8 {
-        match (&self.damage, self.messages) {
+        match (self.lost_some, self.messages) {
             (_, 0) => 1,
-            (Some(_), _) => 3,
-            (None, _) => 0,
+            (true, _) => 3,
+            (false, _) => 0,
         }
     }
 }
@@ -91,6 +93,7 @@ pub fn recover<W: Write + Seek>(source: &Recording, out: W) -> Result<(W, Recove
         metadata: source.metadata.len(),
         source_complete: source.complete,
         damage: source.damage.clone(),
+        lost_some: source.damage.is_some() && !source.data_end,
     };
     Ok((writer.into_inner(), report))
 }

@@ -214,22 +214,25 @@ pub fn replay<W: Write + Seek, P: Port>(
     for (pass, due_s, frame) in scheduled {
         let index = frame.pose_index;
         // Wait for the frame's time, holding while paused (the schedule moves with the pause).
+        // Compared in whole nanoseconds, so that every wait makes progress.
+        let due = Duration::from_secs_f64(due_s.max(0.0));
         loop {
             if control.should_stop() {
                 return Err(PipelineError::Interrupted { pose: index });
             }
-            let now = transport.port().now().saturating_sub(epoch).as_secs_f64();
             if control.paused() {
                 let before = transport.port().now();
                 transport.pause(Duration::from_millis(20));
                 epoch += transport.port().now() - before;
                 continue;
             }
-            if now >= *due_s {
+            let now = transport.port().now().saturating_sub(epoch);
+            if now >= due {
                 break;
             }
-            transport.pause(Duration::from_secs_f64((due_s - now).min(0.1)));
-            if due_s - now > 0.1 {
+            let wait = (due - now).min(Duration::from_millis(100));
+            transport.pause(wait);
+            if wait == Duration::from_millis(100) {
                 recorder.flush()?;
             }
         }

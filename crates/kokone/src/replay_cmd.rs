@@ -418,10 +418,11 @@ pub fn recover(args: &RecoverArgs) -> anyhow::Result<ExitCode> {
             report.metadata,
             report.attachments,
             args.out.display(),
-            match (&report.damage, report.source_complete) {
-                (None, true) => " (the file was complete)".to_string(),
-                (None, false) => " (nothing lost: the file ended at a record boundary)".to_string(),
-                (Some(d), _) => format!("; lost everything after the damage: {d}"),
+            match (&report.damage, report.source_complete, report.lost_some) {
+                (None, true, _) => " (the file was complete)".to_string(),
+                (None, false, _) => " (nothing lost: the file ended at a record boundary)".to_string(),
+                (Some(d), _, false) => format!(" (nothing lost: the damage is after the data: {d})"),
+                (Some(d), _, true) => format!("; lost everything after the damage: {d}"),
             }
         );
     }

@@ -1,0 +1,77 @@
+//! Golden recordings: each file in `recordings/` is made again with the real binary and must
+//! equal the golden one (`kokone diff`, floats within 1e-9). `UPDATE_GOLDEN=1 cargo test`
+//! rewrites them; nothing else does.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// (golden file, the `kokone` arguments that make it, without `--out`).
+const GOLDEN: &[(&str, &[&str])] = &[
+    ("walk-ga-seed1.mcap", &["walk", "--cycles", "1", "--population", "60", "--seed", "1"]),
+    ("walk-analytic.mcap", &["walk", "--solver", "analytic"]),
+    (
+        "thesis-example-3.mcap",
+        &["run", "--allow-unstable", "--targets", "@targets/thesis-example-3.json", "--seed", "3"],
+    ),
+    (
+        "thesis-example-4.mcap",
+        &["run", "--allow-unstable", "--targets", "@targets/thesis-example-4.json", "--seed", "4"],
+    ),
+];
+
+fn recordings() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recordings")
+}
+
+fn kokone(args: &[String]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_kokone")).args(args).output().unwrap()
+}
+
+#[test]
+fn golden_recordings_are_reproduced() {
+    let dir = std::env::temp_dir().join(format!("kokone-golden-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let update = std::env::var_os("UPDATE_GOLDEN").is_some();
+    let mut failures = Vec::new();
+    for (name, args) in GOLDEN {
+        let fresh = dir.join(name);
+        let mut argv: Vec<String> = args
+            .iter()
+            .map(|a| a.strip_prefix('@').map_or(a.to_string(), |rel| recordings().join(rel).display().to_string()))
+            .collect();
+        argv.extend(["--out".to_string(), fresh.display().to_string()]);
+        let out = kokone(&argv);
+        assert!(out.status.success(), "kokone {argv:?}: {}", String::from_utf8_lossy(&out.stderr));
+        let golden = recordings().join(name);
+        if update {
+            std::fs::copy(&fresh, &golden).unwrap();
+            continue;
+        }
+        assert!(
+            golden.exists(),
+            "missing golden {}: run UPDATE_GOLDEN=1 cargo test --release -p kokone --test golden",
+            golden.display()
+        );
+        let diff = kokone(&["diff".into(), golden.display().to_string(), fresh.display().to_string()]);
+        match diff.status.code() {
+            Some(0) => {}
+            Some(1) => failures
+                .push(format!("{name} differs from its golden file:\n{}", String::from_utf8_lossy(&diff.stdout))),
+            _ => failures.push(format!("{name}: diff failed: {}", String::from_utf8_lossy(&diff.stderr))),
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    assert!(
+        failures.is_empty(),
+        "{}\n(UPDATE_GOLDEN=1 cargo test --release -p kokone --test golden rewrites the golden files)",
+        failures.join("\n")
+    );
+}
+
+#[test]
+fn golden_recordings_stay_small() {
+    for (name, _) in GOLDEN {
+        let len = std::fs::metadata(recordings().join(name)).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 0 && len < 1024 * 1024, "{name}: {len} bytes");
+    }
+}
