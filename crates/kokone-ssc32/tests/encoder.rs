@@ -220,3 +220,36 @@ fn encoded_frames_are_single_group_moves() {
         matches!(&events[..], [Event::Line(c)] if matches!(&c[..], [Command::Move { servos, time_ms: Some(500) }] if servos.len() == 22))
     );
 }
+
+mod property {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 500, ..ProptestConfig::default() })]
+
+        /// Any in-range frame (any subset of the servos) encodes, and parsing its bytes gives back
+        /// the same channels, pulses and move time.
+        #[test]
+        fn encode_then_parse_round_trips(fractions in proptest::collection::vec(proptest::option::of(0.0f64..=1.0), 22), time_ms in 0u32..=65535) {
+            let (robot, calibration) = kokone();
+            let frame: Vec<(&str, f64)> = robot
+                .all_joints()
+                .zip(&fractions)
+                .filter_map(|(j, f)| f.map(|f| (j.name.as_str(), j.min_rad + f * (j.max_rad - j.min_rad))))
+                .collect();
+            prop_assume!(!frame.is_empty());
+            let encoded = encode(&calibration, &frame, &[], &EncodeOptions::timed(f64::from(time_ms) / 1000.0)).unwrap();
+            prop_assert_eq!(encoded.time_ms as u32, time_ms);
+            prop_assert_eq!(encoded.servos.len(), frame.len());
+            match protocol::parse(&encoded.bytes).as_slice() {
+                [Event::Line(commands)] => prop_assert_eq!(commands, &vec![encoded.command()]),
+                other => prop_assert!(false, "{:?}", other),
+            }
+            for s in &encoded.servos {
+                let (servo, _) = calibration.servo(&s.joint).unwrap();
+                prop_assert!(s.pulse_width_us >= servo.min_pulse_width_us && s.pulse_width_us <= servo.max_pulse_width_us);
+            }
+        }
+    }
+}
