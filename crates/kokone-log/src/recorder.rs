@@ -14,6 +14,15 @@ pub const SESSION_METADATA: &str = "kokone.session";
 /// The profile string of Kokone recordings.
 pub const PROFILE: &str = "kokone";
 
+/// The MCAP options of every Kokone file: profile, library, zstd chunks of 256 KiB.
+pub(crate) fn write_options(library_note: &str) -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .profile(PROFILE)
+        .library(format!("kokone {}{library_note}", env!("CARGO_PKG_VERSION")))
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(256 * 1024))
+}
+
 /// Writes a recording. Complete chunks are on disk after every [`Recorder::flush`], so a crash
 /// loses at most what was written since the last flush.
 pub struct Recorder<W: Write + Seek> {
@@ -32,12 +41,7 @@ impl<W: Write + Seek> std::fmt::Debug for Recorder<W> {
 impl<W: Write + Seek> Recorder<W> {
     /// Starts a recording: header, every schema and channel, and the session metadata.
     pub fn new(out: W, session: &BTreeMap<String, String>) -> Result<Self, LogError> {
-        let options = mcap::WriteOptions::new()
-            .profile(PROFILE)
-            .library(format!("kokone {}", env!("CARGO_PKG_VERSION")))
-            .compression(Some(mcap::Compression::Zstd))
-            .chunk_size(Some(256 * 1024));
-        let mut writer = options.create(out).map_err(mcap_error("start"))?;
+        let mut writer = write_options("").create(out).map_err(mcap_error("start"))?;
         let mut channel_ids = BTreeMap::new();
         let mut schema_ids = BTreeMap::new();
         for topic in Topic::ALL {

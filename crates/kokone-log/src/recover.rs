@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use crate::error::{LogError, mcap_error};
 use crate::reader::Recording;
-use crate::recorder::PROFILE;
+use crate::recorder::write_options;
 
 /// What a recovery kept and lost.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -41,12 +41,7 @@ impl RecoverReport {
 /// Writes every complete message, channel, schema, metadata and attachment of `source` into a
 /// new, finished recording (summary, indexes, footer). Sequence numbers and log times are kept.
 pub fn recover<W: Write + Seek>(source: &Recording, out: W) -> Result<(W, RecoverReport), LogError> {
-    let options = mcap::WriteOptions::new()
-        .profile(PROFILE)
-        .library(format!("kokone {} (recover)", env!("CARGO_PKG_VERSION")))
-        .compression(Some(mcap::Compression::Zstd))
-        .chunk_size(Some(256 * 1024));
-    let mut writer = options.create(out).map_err(mcap_error("start"))?;
+    let mut writer = write_options(" (recover)").create(out).map_err(mcap_error("start"))?;
     let mut schema_ids = std::collections::BTreeMap::new();
     for (name, (encoding, data)) in &source.schemas {
         let id = writer.add_schema(name, encoding, data).map_err(mcap_error("schema"))?;

@@ -513,22 +513,37 @@ fn drain_log<W: Write + Seek, P: Port>(
     port_epoch: Duration,
     summary: &mut Summary,
 ) -> Result<(), LogError> {
+    let (tx, rx) = record_transfers(tr, recorder, config.base_time_ns, port_epoch)?;
+    summary.tx_bytes += tx;
+    summary.rx_bytes += rx;
+    Ok(())
+}
+
+/// Moves the transport's log of transfers into `/ssc32/tx` and `/ssc32/rx`, timed by the port
+/// clock since `port_epoch`. Returns the bytes sent and received.
+pub(crate) fn record_transfers<W: Write + Seek, P: Port>(
+    tr: &mut Transport<P>,
+    recorder: &mut Recorder<W>,
+    base_time_ns: u64,
+    port_epoch: Duration,
+) -> Result<(u64, u64), LogError> {
     let port = tr.port().name().to_string();
+    let (mut tx, mut rx) = (0, 0);
     for event in tr.take_log() {
         let port_time = event.time.saturating_sub(port_epoch);
         let (topic, direction) = match event.direction {
             Direction::Tx => {
-                summary.tx_bytes += event.bytes.len() as u64;
+                tx += event.bytes.len() as u64;
                 (Topic::Ssc32Tx, "tx")
             }
             Direction::Rx => {
-                summary.rx_bytes += event.bytes.len() as u64;
+                rx += event.bytes.len() as u64;
                 (Topic::Ssc32Rx, "rx")
             }
         };
         recorder.write(
             topic,
-            config.base_time_ns + duration_ns(port_time),
+            base_time_ns + duration_ns(port_time),
             &SerialBytes {
                 port: port.clone(),
                 direction: direction.into(),
@@ -538,7 +553,7 @@ fn drain_log<W: Write + Seek, P: Port>(
             },
         )?;
     }
-    Ok(())
+    Ok((tx, rx))
 }
 
 /// The `/plan/targets` message of a pose.

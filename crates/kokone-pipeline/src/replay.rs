@@ -255,25 +255,7 @@ pub fn replay<W: Write + Seek, P: Port>(
                 bytes_len: frame.command.ascii.len() as u32,
             },
         )?;
-        let port = transport.port().name().to_string();
-        for event in transport.take_log() {
-            let t = event.time.saturating_sub(epoch);
-            let (topic, direction) = match event.direction {
-                kokone_ssc32::transport::Direction::Tx => (Topic::Ssc32Tx, "tx"),
-                kokone_ssc32::transport::Direction::Rx => (Topic::Ssc32Rx, "rx"),
-            };
-            recorder.write(
-                topic,
-                base_time_ns + t.as_nanos() as u64,
-                &kokone_log::messages::SerialBytes {
-                    port: port.clone(),
-                    direction: direction.into(),
-                    port_time_s: t.as_secs_f64(),
-                    text: kokone_log::messages::bytes_as_text(&event.bytes),
-                    bytes: event.bytes,
-                },
-            )?;
-        }
+        crate::record_transfers(transport, recorder, base_time_ns, epoch)?;
     }
     // Let the last move finish before the replay ends.
     if let Some((_, due_s, last)) = scheduled.last() {
