@@ -146,3 +146,36 @@ fn emulator_serves_and_reports() {
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["bytes_received"], 0);
 }
+
+#[test]
+fn urdf_names_match_the_tf_frames_and_joint_states() {
+    let out = kokone(&["urdf"]);
+    assert!(out.status.success());
+    let urdf = String::from_utf8_lossy(&out.stdout);
+    for side in ["right", "left"] {
+        for frame in ["leg_base", "leg_link1", "leg_link6", "foot"] {
+            assert!(urdf.contains(&format!("<link name=\"{side}_{frame}\"")), "{side}_{frame}");
+        }
+        for joint in ["hip_roll", "hip_yaw", "hip_pitch", "knee_pitch", "ankle_pitch", "ankle_roll"] {
+            assert!(urdf.contains(&format!("<joint name=\"{side}_{joint}\" type=\"revolute\"")), "{side}_{joint}");
+        }
+    }
+    assert!(urdf.contains("<limit lower=\"-1.5707963267948966\" upper=\"0\""), "the knee's range");
+    assert_eq!(urdf.matches("type=\"revolute\"").count(), 12);
+}
+
+#[test]
+fn plot_writes_three_svg_pictures() {
+    let dir = std::env::temp_dir().join(format!("kokone-plot-{}", std::process::id()));
+    let golden = concat!(env!("CARGO_MANIFEST_DIR"), "/../../recordings/walk-ga-seed1.mcap");
+    let out = kokone(&["plot", golden, "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for name in ["footprints.svg", "ga-convergence.svg", "joint-angles.svg"] {
+        let svg = std::fs::read_to_string(dir.join(name)).unwrap();
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{name}");
+        assert!(svg.matches("<polyline").count() + svg.matches("<path").count() > 3, "{name} has curves");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    let out = kokone(&["plot", "/nonexistent.mcap", "--out", "/tmp"]);
+    assert!(!out.status.success());
+}

@@ -1,17 +1,33 @@
 #!/usr/bin/env bash
 # The project's test command (README): one release build shared by tests, benches and the
-# binary, every test of the workspace, then an independent reader's check of a recording.
+# binary, every test of the workspace, then independent checks of what Kokone writes:
+# a recording read by the Python `mcap` package, its Foxglove messages validated against
+# @foxglove/schemas, the URDF's kinematics by yourdfpy, and the SVG pictures rendered by
+# rsvg-convert. Missing Python/npm/Debian packages are installed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # Reuse one build across clean clones on the same machine (the rerun crate is slow to build).
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/kokone-target}"
 cargo test --release --workspace --locked
 
-# A default walk, read back by the Python `mcap` package (not our reader).
-if ! python3 -c 'import mcap' 2>/dev/null; then
-  python3 -m pip install --quiet --disable-pip-version-check 'mcap==1.6.0'
+python3 -c 'import mcap, yourdfpy' 2>/dev/null || python3 -m pip install --quiet --disable-pip-version-check 'mcap==1.6.0' 'yourdfpy==0.0.60'
+if ! command -v rsvg-convert >/dev/null; then
+  if [ "$(id -u)" = 0 ]; then
+    (apt-get install -y -q librsvg2-bin || (apt-get update -q && apt-get install -y -q librsvg2-bin)) >/dev/null
+  else
+    echo "tools/test.sh: rsvg-convert is missing: sudo apt-get install librsvg2-bin" >&2
+    exit 1
+  fi
 fi
+kokone="$CARGO_TARGET_DIR/release/kokone"
 scratch=$(mktemp -d)
 trap 'rm -rf "$scratch"' EXIT
-cargo run --release --locked --quiet -p kokone -- walk --out "$scratch/walk.mcap" > "$scratch/walk.txt"
+"$kokone" walk --out "$scratch/walk.mcap" > "$scratch/walk.txt"
 python3 tools/check_mcap.py "$scratch/walk.mcap" --poses 25 --ga
+bash tools/check_foxglove.sh "$scratch/walk.mcap"
+python3 tools/check_urdf.py "$kokone"
+"$kokone" plot "$scratch/walk.mcap" --out "$scratch/plots" > /dev/null
+for svg in "$scratch"/plots/*.svg; do
+  rsvg-convert "$svg" -o "${svg%.svg}.png"
+done
+echo "rendered $(ls "$scratch"/plots/*.png | wc -l) SVG pictures with rsvg-convert"

@@ -1,6 +1,7 @@
 //! The robot model of Kokone: the robot description (DH table, joint ranges, servos, masses,
 //! feet), the frames and the one fixed rotation between body and thesis DH conventions,
-//! forward kinematics of every leg frame, and a closed-form leg inverse kinematics.
+//! forward kinematics of every leg frame, a closed-form leg inverse kinematics, and a URDF of the
+//! legs.
 //!
 //! Everything is SI (metres, radians, kilograms) and pure: no files, clock or output. The
 //! built-in description is the thesis' Kokone ([`Robot::kokone`]); [`Robot::from_json_str`]
@@ -21,6 +22,7 @@ mod error;
 pub mod frames;
 pub mod ik;
 mod robot;
+pub mod urdf;
 
 pub use description::{LEG_JOINTS, RobotDescription};
 pub use error::ModelError;

@@ -22,6 +22,21 @@ pub fn load_robot(path: Option<&Path>) -> anyhow::Result<Robot> {
     Robot::from_json_str(&text).with_context(|| format!("{} is not a valid robot description", path.display()))
 }
 
+/// `kokone urdf`: the URDF on stdout or in a file.
+pub fn write_urdf(robot: &Robot, out: Option<&Path>) -> anyhow::Result<ExitCode> {
+    let text = kokone_model::urdf::urdf(robot);
+    match out {
+        Some(path) => std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?,
+        None => {
+            #[allow(clippy::print_stdout, reason = "the binary's output")]
+            {
+                print!("{text}");
+            }
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 /// Prints a value as pretty JSON on stdout.
 pub fn print_json<T: Serialize>(value: &T) -> anyhow::Result<ExitCode> {
     let text = serde_json::to_string_pretty(value)?;

@@ -58,6 +58,20 @@ enum Command {
     Recover(replay_cmd::RecoverArgs),
     /// Print the robot description in use (JSON).
     Robot,
+    /// Draw a recording as SVG pictures: footprints and centre of mass, GA convergence, joints.
+    Plot {
+        /// The recording.
+        file: PathBuf,
+        /// The folder for the pictures (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
+    /// Write a URDF of the robot's legs (links named like /tf, joints like /joint_states).
+    Urdf {
+        /// Write to this file instead of stdout.
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
+    },
     /// Print the SSC-32 calibration in use (JSON).
     Calibration,
     /// Run an SSC-32 emulator on a pseudo-terminal until Ctrl-C.
@@ -97,6 +111,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Fk(args) => kinematics::fk(&robot, &args),
         Command::Ik(args) => kinematics::ik(&robot, &args),
         Command::Robot => kinematics::print_json(robot.description()),
+        Command::Plot { file, out } => replay_cmd::plot(&file, &out),
+        Command::Urdf { out } => kinematics::write_urdf(&robot, out.as_deref()),
         Command::Calibration => {
             kinematics::print_json(ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?.file())
         }

@@ -428,3 +428,19 @@ pub fn recover(args: &RecoverArgs) -> anyhow::Result<ExitCode> {
     }
     Ok(ExitCode::from(code))
 }
+
+/// `kokone plot`: the recording's pictures into a folder.
+pub fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
+    let rec = read_recording(file)?;
+    let pictures = kokone_plot::plots(&rec).with_context(|| format!("cannot draw {}", file.display()))?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create folder {}", out.display()))?;
+    for (name, svg) in &pictures {
+        let path = out.join(name);
+        std::fs::write(&path, svg).with_context(|| format!("cannot write {}", path.display()))?;
+        #[allow(clippy::print_stdout, reason = "the command's output")]
+        {
+            println!("{}", path.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

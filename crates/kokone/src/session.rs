@@ -303,6 +303,7 @@ pub fn session(
     let mut recorder =
         Recorder::new(BufWriter::new(file), &metadata).with_context(|| format!("cannot write {}", out.display()))?;
     kokone_pipeline::record_header(&mut recorder, robot, calibration, &params, base_time_ns)?;
+    recorder.attach("robot.urdf", "application/xml", base_time_ns, kokone_model::urdf::urdf(robot).as_bytes())?;
     recorder.flush()?;
 
     let stop = Arc::new(AtomicBool::new(false));

@@ -1,0 +1,209 @@
+//! Pictures of a Kokone recording, as SVG text (plotters' SVG backend; no files here):
+//!
+//! - `footprints.svg`: the walk seen from above — every pose's support polygon, the soles where
+//!   the feet stood, and the path of the centre of mass's ground projection;
+//! - `ga-convergence.svg`: the GA's best fitness per generation, one curve per pose and leg
+//!   (restarts continue the curve), on a log scale, with the 0.001 target;
+//! - `joint-angles.svg`: the twelve leg joints over the session's time.
+
+use std::collections::BTreeMap;
+
+use kokone_log::messages::{GaGeneration, IkSolution, PlanTarget};
+use kokone_log::{Recording, Topic};
+use plotters::prelude::*;
+
+/// Why pictures cannot be drawn.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The recording lacks what a picture needs.
+    #[error("the recording has no {0} messages to plot")]
+    Empty(&'static str),
+    /// A message could not be decoded.
+    #[error(transparent)]
+    Log(#[from] kokone_log::LogError),
+    /// plotters failed.
+    #[error("drawing {picture}: {cause}")]
+    Draw {
+        /// Which picture.
+        picture: &'static str,
+        /// plotters' message.
+        cause: String,
+    },
+}
+
+fn draw_error<E: std::fmt::Debug>(picture: &'static str) -> impl Fn(E) -> PlotError {
+    move |e| PlotError::Draw { picture, cause: format!("{e:?}") }
+}
+
+/// Every picture of `rec`: (file name, SVG text). Pictures whose data is absent are left out;
+/// a recording without `/plan/targets` is an error.
+pub fn plots(rec: &Recording) -> Result<Vec<(&'static str, String)>, PlotError> {
+    let targets: Vec<PlanTarget> = rec.on(Topic::PlanTargets).map(|m| m.decode()).collect::<Result<_, _>>()?;
+    if targets.is_empty() {
+        return Err(PlotError::Empty("/plan/targets"));
+    }
+    let mut out = vec![("footprints.svg", footprints(&targets)?)];
+    let generations: Vec<GaGeneration> = rec.on(Topic::GaGeneration).map(|m| m.decode()).collect::<Result<_, _>>()?;
+    if !generations.is_empty() {
+        out.push(("ga-convergence.svg", convergence(&generations)?));
+    }
+    let solutions: Vec<IkSolution> = rec.on(Topic::IkSolution).map(|m| m.decode()).collect::<Result<_, _>>()?;
+    if !solutions.is_empty() {
+        out.push(("joint-angles.svg", joints(&targets, &solutions)?));
+    }
+    Ok(out)
+}
+
+fn footprints(targets: &[PlanTarget]) -> Result<String, PlotError> {
+    const P: &str = "footprints";
+    let mm = |v: f64| v * 1000.0;
+    let pts = targets.iter().flat_map(|t| t.support_polygon_m.iter().copied());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for p in pts {
+        x0 = x0.min(mm(p[0]));
+        x1 = x1.max(mm(p[0]));
+        y0 = y0.min(mm(p[1]));
+        y1 = y1.max(mm(p[1]));
+    }
+    let pad = 10.0;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 500)).into_drawing_area();
+        root.fill(&WHITE).map_err(draw_error(P))?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("Footprints and centre of mass, seen from above", ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d((x0 - pad)..(x1 + pad), (y0 - pad)..(y1 + pad))
+            .map_err(draw_error(P))?;
+        chart.configure_mesh().x_desc("x, forward (mm)").y_desc("y, left (mm)").draw().map_err(draw_error(P))?;
+        let green = RGBColor(40, 170, 80);
+        for t in targets {
+            let mut ring: Vec<(f64, f64)> = t.support_polygon_m.iter().map(|p| (mm(p[0]), mm(p[1]))).collect();
+            if let Some(&first) = ring.first() {
+                ring.push(first);
+            }
+            let style = if t.support == "double" { green.mix(0.15) } else { green.mix(0.6) };
+            chart.draw_series(std::iter::once(PathElement::new(ring, style))).map_err(draw_error(P))?;
+        }
+        let com: Vec<(f64, f64)> = targets.iter().map(|t| (mm(t.com_world_m[0]), mm(t.com_world_m[1]))).collect();
+        chart
+            .draw_series(LineSeries::new(com.clone(), RED.stroke_width(2)))
+            .map_err(draw_error(P))?
+            .label("centre of mass (ground projection)")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        chart.draw_series(com.iter().map(|&p| Circle::new(p, 3, RED.filled()))).map_err(draw_error(P))?;
+        chart
+            .draw_series(std::iter::once(PathElement::new(vec![], green.mix(0.6))))
+            .map_err(draw_error(P))?
+            .label("support polygons (dark: one foot)")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], green));
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(draw_error(P))?;
+        root.present().map_err(draw_error(P))?;
+    }
+    Ok(svg)
+}
+
+fn convergence(generations: &[GaGeneration]) -> Result<String, PlotError> {
+    const P: &str = "ga-convergence";
+    let mut curves: BTreeMap<(u32, String), Vec<f64>> = BTreeMap::new();
+    for g in generations {
+        curves.entry((g.pose_index, g.leg.to_string())).or_default().push(g.best_fitness.max(1e-6));
+    }
+    let longest = curves.values().map(Vec::len).max().unwrap_or(1);
+    let top = generations.iter().map(|g| g.best_fitness).fold(0.0, f64::max).max(1e-3) * 1.5;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 500)).into_drawing_area();
+        root.fill(&WHITE).map_err(draw_error(P))?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                format!("GA convergence: best fitness per generation, {} solves", curves.len()),
+                ("sans-serif", 20),
+            )
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0usize..longest, (1e-4f64..top).log_scale())
+            .map_err(draw_error(P))?;
+        chart
+            .configure_mesh()
+            .x_desc("generation (restarts continue the curve)")
+            .y_desc("best fitness (Frobenius, cm)")
+            .draw()
+            .map_err(draw_error(P))?;
+        for (k, ((_, leg), curve)) in curves.iter().enumerate() {
+            let hue = if leg == "right" { 0.6 } else { 0.05 };
+            let color = HSLColor(hue, 0.7, 0.35 + 0.3 * (k % 5) as f64 / 5.0);
+            chart
+                .draw_series(LineSeries::new(curve.iter().copied().enumerate(), color.mix(0.7)))
+                .map_err(draw_error(P))?;
+        }
+        chart
+            .draw_series(LineSeries::new([(0, 1e-3), (longest, 1e-3)], BLACK.stroke_width(2)))
+            .map_err(draw_error(P))?
+            .label("target 0.001")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(draw_error(P))?;
+        root.present().map_err(draw_error(P))?;
+    }
+    Ok(svg)
+}
+
+fn joints(targets: &[PlanTarget], solutions: &[IkSolution]) -> Result<String, PlotError> {
+    const P: &str = "joint-angles";
+    let start: BTreeMap<u32, f64> = targets.iter().map(|t| (t.pose_index, t.start_time_s + t.duration_s)).collect();
+    let mut series: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
+    for s in solutions {
+        let t = start.get(&s.pose_index).copied().unwrap_or(0.0);
+        for (name, q) in s.joint_names.iter().zip(s.joints_rad) {
+            series.entry(name.clone()).or_default().push((t, q.to_degrees()));
+        }
+    }
+    let t_end = start.values().copied().fold(0.0, f64::max).max(1.0);
+    let (lo, hi) =
+        series.values().flatten().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.1), b.max(p.1)));
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 620)).into_drawing_area();
+        root.fill(&WHITE).map_err(draw_error(P))?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("Leg joint angles (each reached at its pose's end)", ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            // Head room for the legend above the curves.
+            .build_cartesian_2d(0.0..t_end, (lo - 5.0)..(hi + 0.55 * (hi - lo)))
+            .map_err(draw_error(P))?;
+        chart.configure_mesh().x_desc("time (s)").y_desc("angle (°)").draw().map_err(draw_error(P))?;
+        for (k, (name, points)) in series.iter().enumerate() {
+            let color = Palette99::pick(k).to_rgba();
+            chart
+                .draw_series(LineSeries::new(points.iter().copied(), color.stroke_width(2)))
+                .map_err(draw_error(P))?
+                .label(name.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 11))
+            .draw()
+            .map_err(draw_error(P))?;
+        root.present().map_err(draw_error(P))?;
+    }
+    Ok(svg)
+}
