@@ -179,3 +179,32 @@ fn plot_writes_three_svg_pictures() {
     let out = kokone(&["plot", "/nonexistent.mcap", "--out", "/tmp"]);
     assert!(!out.status.success());
 }
+
+#[test]
+fn export_rerun_and_walk_rrd_write_rrd_files() {
+    let dir = std::env::temp_dir().join(format!("kokone-rrd-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let golden = concat!(env!("CARGO_MANIFEST_DIR"), "/../../recordings/walk-analytic.mcap");
+    let rrd = dir.join("walk.rrd");
+    let out = kokone(&["export", "rerun", golden, rrd.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("exported"));
+    assert!(std::fs::metadata(&rrd).unwrap().len() > 10_000);
+    let mcap = dir.join("w.mcap");
+    let rrd2 = dir.join("w.rrd");
+    let out = kokone(&[
+        "walk",
+        "--solver",
+        "analytic",
+        "--cycles",
+        "0",
+        "--out",
+        mcap.to_str().unwrap(),
+        "--rrd",
+        rrd2.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(std::fs::metadata(&rrd2).unwrap().len() > 1000);
+    refused(&["export", "rerun", "/nonexistent.mcap", rrd.to_str().unwrap()], "cannot read /nonexistent.mcap");
+    std::fs::remove_dir_all(&dir).ok();
+}

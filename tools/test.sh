@@ -3,7 +3,8 @@
 # binary, every test of the workspace, then independent checks of what Kokone writes:
 # a recording read by the Python `mcap` package, its Foxglove messages validated against
 # @foxglove/schemas, the URDF's kinematics by yourdfpy, and the SVG pictures rendered by
-# rsvg-convert. Missing Python/npm/Debian packages are installed.
+# rsvg-convert, and its rerun export by `rerun rrd verify`. Missing Python/npm/Debian packages
+# are installed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # Reuse one build across clean clones on the same machine (the rerun crate is slow to build).
@@ -26,6 +27,7 @@ trap 'rm -rf "$scratch"' EXIT
 python3 tools/check_mcap.py "$scratch/walk.mcap" --poses 25 --ga
 bash tools/check_foxglove.sh "$scratch/walk.mcap"
 python3 tools/check_urdf.py "$kokone"
+bash tools/check_rrd.sh "$kokone" "$scratch/walk.mcap"
 "$kokone" plot "$scratch/walk.mcap" --out "$scratch/plots" > /dev/null
 for svg in "$scratch"/plots/*.svg; do
   rsvg-convert "$svg" -o "${svg%.svg}.png"

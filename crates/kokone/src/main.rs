@@ -58,6 +58,9 @@ enum Command {
     Recover(replay_cmd::RecoverArgs),
     /// Print the robot description in use (JSON).
     Robot,
+    /// Export a recording for another viewer.
+    #[command(subcommand)]
+    Export(ExportCommand),
     /// Draw a recording as SVG pictures: footprints and centre of mass, GA convergence, joints.
     Plot {
         /// The recording.
@@ -81,6 +84,19 @@ enum Command {
     /// Benchmarks that are experiments (wall-clock figures, not tests).
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+#[derive(Debug, Subcommand)]
+enum ExportCommand {
+    /// Write a rerun .rrd file: frames, link geometry, CoM and support polygon, GA fitness,
+    /// joint angles, servo pulses and SSC-32 text logs, on `time`, `pose` and `generation`
+    /// timelines.
+    Rerun {
+        /// The recording.
+        input: PathBuf,
+        /// The .rrd file to write.
+        output: PathBuf,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -112,6 +128,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Ik(args) => kinematics::ik(&robot, &args),
         Command::Robot => kinematics::print_json(robot.description()),
         Command::Plot { file, out } => replay_cmd::plot(&file, &out),
+        Command::Export(ExportCommand::Rerun { input, output }) => replay_cmd::export_rerun(&input, &output),
         Command::Urdf { out } => kinematics::write_urdf(&robot, out.as_deref()),
         Command::Calibration => {
             kinematics::print_json(ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?.file())

@@ -319,6 +319,7 @@ fn rerun(
     };
     let setup = Setup {
         solver,
+        rrd: None,
         seed,
         send_unconverged: args.send_unconverged,
         stretch_time: args.stretch_time,
@@ -441,6 +442,19 @@ pub fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
         {
             println!("{}", path.display());
         }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `kokone export rerun`: the recording as a rerun `.rrd`.
+pub fn export_rerun(input: &Path, output: &Path) -> anyhow::Result<ExitCode> {
+    let rec = read_recording(input)?;
+    let report = kokone_rerun::export(&rec, output)
+        .with_context(|| format!("cannot export {} to {}", input.display(), output.display()))?;
+    let total: usize = report.messages.values().sum();
+    #[allow(clippy::print_stdout, reason = "the command's output")]
+    {
+        println!("exported {total} messages of {} into {}", input.display(), output.display());
     }
     Ok(ExitCode::SUCCESS)
 }

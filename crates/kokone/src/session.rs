@@ -68,6 +68,9 @@ pub struct SessionArgs {
     /// The recording to write (default: kokone-<UTC time>.mcap in the current folder).
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
+    /// Also export the recording to this rerun .rrd file.
+    #[arg(long, value_name = "FILE")]
+    rrd: Option<PathBuf>,
     #[command(flatten)]
     target: TargetArgs,
 }
@@ -208,6 +211,8 @@ pub enum Target {
 /// Everything a recorded session needs besides its plan.
 pub struct Setup<'a> {
     pub solver: Solver,
+    /// Also export to this .rrd file.
+    pub rrd: Option<PathBuf>,
     pub seed: u64,
     pub send_unconverged: bool,
     pub stretch_time: bool,
@@ -226,6 +231,7 @@ impl SessionArgs {
                 SolverArg::Ga => Solver::Ga(self.ga.options()),
             },
             seed: self.ga.seed,
+            rrd: self.rrd.clone(),
             send_unconverged: self.send_unconverged,
             stretch_time: self.stretch_time,
             out: self.out.clone(),
@@ -342,6 +348,9 @@ pub fn session(
     control.bar.finish_and_clear();
     let counts = recorder.counts().clone();
     recorder.finish().with_context(|| format!("cannot finish {}", out.display()))?;
+    if let Some(rrd) = &s.rrd {
+        crate::replay_cmd::export_rerun(&out, rrd)?;
+    }
     match result {
         Ok(summary) => {
             print_summary(&out, plan, &summary, &counts);
