@@ -3,7 +3,7 @@
 # binary, every test of the workspace, then independent checks of what Kokone writes:
 # a recording read by the Python `mcap` package, its Foxglove messages validated against
 # @foxglove/schemas, the URDF's kinematics by yourdfpy, and the SVG pictures rendered by
-# rsvg-convert, and its rerun export by `rerun rrd verify`. Missing Python/npm/Debian packages
+# rsvg-convert, its rerun export by `rerun rrd verify`, and replay's keys in a tmux terminal. Missing Python/npm/Debian packages
 # are installed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,14 +12,18 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/kokone-target}"
 cargo test --release --workspace --locked
 
 python3 -c 'import mcap, yourdfpy' 2>/dev/null || python3 -m pip install --quiet --disable-pip-version-check 'mcap==1.6.0' 'yourdfpy==0.0.60'
-if ! command -v rsvg-convert >/dev/null; then
+# Debian packages: rsvg-convert renders the SVGs, tmux gives the keyboard check a terminal.
+need_deb() {
+  command -v "$1" >/dev/null && return 0
   if [ "$(id -u)" = 0 ]; then
-    (apt-get install -y -q librsvg2-bin || (apt-get update -q && apt-get install -y -q librsvg2-bin)) >/dev/null
+    (apt-get install -y -q "$2" || (apt-get update -q && apt-get install -y -q "$2")) >/dev/null
   else
-    echo "tools/test.sh: rsvg-convert is missing: sudo apt-get install librsvg2-bin" >&2
+    echo "tools/test.sh: $1 is missing: sudo apt-get install $2" >&2
     exit 1
   fi
-fi
+}
+need_deb rsvg-convert librsvg2-bin
+need_deb tmux tmux
 kokone="$CARGO_TARGET_DIR/release/kokone"
 scratch=$(mktemp -d)
 trap 'rm -rf "$scratch"' EXIT
@@ -28,6 +32,7 @@ python3 tools/check_mcap.py "$scratch/walk.mcap" --poses 25 --ga
 bash tools/check_foxglove.sh "$scratch/walk.mcap"
 python3 tools/check_urdf.py "$kokone"
 bash tools/check_rrd.sh "$kokone" "$scratch/walk.mcap"
+bash tools/check_keyboard.sh "$kokone" recordings/walk-analytic.mcap
 "$kokone" plot "$scratch/walk.mcap" --out "$scratch/plots" > /dev/null
 for svg in "$scratch"/plots/*.svg; do
   rsvg-convert "$svg" -o "${svg%.svg}.png"

@@ -346,11 +346,11 @@ fn run_pose<W: Write + Seek, P: Port>(
     for (k, side) in Side::BOTH.into_iter().enumerate() {
         let leg = robot.leg(side);
         let target = pose.hip_from_foot(side);
-        if let Some(g) = given {
-            if k == 0 {
-                for data in &g.generations {
-                    recorder.write_raw(Topic::GaGeneration, t, data)?;
-                }
+        if let Some(g) = given
+            && k == 0
+        {
+            for data in &g.generations {
+                recorder.write_raw(Topic::GaGeneration, t, data)?;
             }
         }
         let solution = match (&config.solver, given) {

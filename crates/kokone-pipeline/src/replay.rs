@@ -221,9 +221,22 @@ pub fn replay<W: Write + Seek, P: Port>(
                 return Err(PipelineError::Interrupted { pose: index });
             }
             if control.paused() {
+                // Hold; the schedule resumes where it stopped. The pause is on /log.
+                let at = transport.port().now().saturating_sub(epoch).as_secs_f64();
+                log_line(recorder, ns(at), LogLevel::Info, &format!("replay paused before pose {index}"))?;
+                recorder.flush()?;
                 let before = transport.port().now();
-                transport.pause(Duration::from_millis(20));
-                epoch += transport.port().now() - before;
+                while control.paused() && !control.should_stop() {
+                    transport.pause(Duration::from_millis(20));
+                }
+                let held = transport.port().now() - before;
+                epoch += held;
+                log_line(
+                    recorder,
+                    ns(at),
+                    LogLevel::Info,
+                    &format!("replay resumed after {:.2} s", held.as_secs_f64()),
+                )?;
                 continue;
             }
             let now = transport.port().now().saturating_sub(epoch);

@@ -378,7 +378,7 @@ impl GaProgress {
     }
 
     pub fn update(&self, r: &GenerationReport) {
-        if r.generation % 64 == 0 {
+        if r.generation.is_multiple_of(64) {
             self.bar.set_message(format!("leg {} restart {} best {:.6}", r.leg, r.restart, r.best_fitness));
         }
         self.bar.inc(1);

@@ -182,7 +182,7 @@ impl Control for CliControl {
     }
 
     fn generation(&mut self, r: &GenerationReport) {
-        if r.generation % 200 == 0 {
+        if r.generation.is_multiple_of(200) {
             self.bar.set_message(format!(
                 "GA pose {} {} leg, restart {}, best {:.6}",
                 r.pose_index, r.leg, r.restart, r.best_fitness
