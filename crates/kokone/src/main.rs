@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand};
 mod bench_ga;
 mod kinematics;
 mod pose_arg;
+mod recording_file;
 mod replay_cmd;
 mod session;
 mod ssc32_cmd;

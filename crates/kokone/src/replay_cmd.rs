@@ -1,25 +1,27 @@
 //! `kokone replay`, `kokone diff`, `kokone recover`.
 
+use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use kokone_ga::GaOptions;
 use kokone_gait::{TargetsFile, WalkParams};
 use kokone_log::messages::PlanParams;
-use kokone_log::{Recorder, Recording, Topic};
+use kokone_log::{Recording, Topic};
 use kokone_model::Robot;
 use kokone_pipeline::replay::{self, ReplayOptions};
 use kokone_pipeline::{Control, PipelineError, Solver};
 use kokone_ssc32::Calibration;
 
 use crate::kinematics::{SolverArg, info, print_json, warn};
+use crate::recording_file;
 use crate::session::{Setup, Target, TargetArgs, open_target};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -91,12 +93,6 @@ pub struct ReplayArgs {
 fn read_recording(path: &Path) -> anyhow::Result<Recording> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
     kokone_log::read(&bytes).with_context(|| format!("{} is not a readable recording", path.display()))
-}
-
-fn default_out(input: &Path, what: &str) -> PathBuf {
-    let stamp = humantime::format_rfc3339_seconds(SystemTime::now()).to_string().replace(':', "-");
-    let stem = input.file_stem().map_or("recording".into(), |s| s.to_string_lossy().into_owned());
-    input.with_file_name(format!("{stem}-{what}-{stamp}.mcap"))
 }
 
 pub fn replay(robot: &Robot, calibration: &Calibration, args: &ReplayArgs) -> anyhow::Result<ExitCode> {
@@ -216,16 +212,11 @@ fn resend(robot: &Robot, calibration: &Calibration, rec: &Recording, args: &Repl
         return Ok(ExitCode::SUCCESS);
     }
     let mut target = open_target(&args.target)?;
-    let out = args.out.clone().unwrap_or_else(|| default_out(&args.file, "replay"));
-    let file = File::create(&out)
-        .with_context(|| format!("cannot create recording {}; choose another --out", out.display()))?;
-    let mut metadata = std::collections::BTreeMap::new();
-    metadata.insert("kokone_version".to_string(), env!("CARGO_PKG_VERSION").to_string());
-    metadata.insert("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "));
-    metadata.insert("replay_of".to_string(), args.file.display().to_string());
-    let mut recorder = Recorder::new(BufWriter::new(file), &metadata)?;
+    let out = args.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, "replay"));
+    let mut recorder =
+        recording_file::create(&out, BTreeMap::from([("replay_of".to_string(), args.file.display().to_string())]))?;
     let base = match &target {
-        Target::Serial(..) => SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64),
+        Target::Serial(..) => recording_file::wall_clock_ns(),
         _ => 0,
     };
     recorder.write(Topic::RobotDescription, base, robot.description())?;
@@ -323,7 +314,7 @@ fn rerun(
         seed,
         send_unconverged: args.send_unconverged,
         stretch_time: args.stretch_time,
-        out: Some(args.out.clone().unwrap_or_else(|| default_out(&args.file, "rerun"))),
+        out: Some(args.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, "rerun"))),
         target: &args.target,
         progress: args.progress,
         given: given.as_deref(),

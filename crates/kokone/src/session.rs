@@ -1,21 +1,19 @@
 //! `kokone walk`, `kokone run` and `kokone inspect`: recorded sessions.
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::{BufWriter, IsTerminal};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{SystemTime, UNIX_EPOCH};
 
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use kokone_ga::GenerationReport;
 use kokone_gait::{PlannedPose, TargetsFile, WalkParams};
+use kokone_log::Topic;
 use kokone_log::messages::PlanParams;
-use kokone_log::{Recorder, Topic};
 use kokone_model::Robot;
 use kokone_pipeline::{Control, GivenIk, PipelineError, SessionConfig, Solver, Summary};
 use kokone_ssc32::emulator::PtyEmulator;
@@ -195,11 +193,6 @@ impl Control for CliControl {
     }
 }
 
-fn default_out() -> PathBuf {
-    let stamp = humantime::format_rfc3339_seconds(SystemTime::now()).to_string().replace(':', "-");
-    PathBuf::from(format!("kokone-{stamp}.mcap"))
-}
-
 /// Where a session's bytes go; the emulator (if any) lives as long as the session.
 pub enum Target {
     Emulated(Box<Transport<EmulatedPort>>),
@@ -286,7 +279,7 @@ pub fn session(
     // ones carry the wall clock.
     let base_time_ns = match &target {
         Target::Emulated(_) | Target::Mock(_) | Target::None => 0,
-        Target::Serial(..) => SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64),
+        Target::Serial(..) => crate::recording_file::wall_clock_ns(),
     };
     let config = SessionConfig {
         solver,
@@ -295,19 +288,17 @@ pub fn session(
         base_time_ns,
         ..SessionConfig::default()
     };
-    let out = s.out.clone().unwrap_or_else(default_out);
-    let file = File::create(&out)
-        .with_context(|| format!("cannot create recording {}; choose another --out", out.display()))?;
-    let mut metadata = BTreeMap::new();
-    metadata.insert("kokone_version".to_string(), env!("CARGO_PKG_VERSION").to_string());
-    metadata.insert("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "));
-    metadata.insert("robot".to_string(), robot.description().name.clone());
-    metadata.insert("solver".to_string(), params.solver.clone());
-    metadata.insert("seed".to_string(), s.seed.to_string());
-    metadata.insert("port".to_string(), params.port.clone());
-    metadata.insert("parameters".to_string(), serde_json::to_string(&params)?);
-    let mut recorder =
-        Recorder::new(BufWriter::new(file), &metadata).with_context(|| format!("cannot write {}", out.display()))?;
+    let out = s.out.clone().unwrap_or_else(|| crate::recording_file::stamped_path(None, "kokone"));
+    let mut recorder = crate::recording_file::create(
+        &out,
+        BTreeMap::from([
+            ("robot".to_string(), robot.description().name.clone()),
+            ("solver".to_string(), params.solver.clone()),
+            ("seed".to_string(), s.seed.to_string()),
+            ("port".to_string(), params.port.clone()),
+            ("parameters".to_string(), serde_json::to_string(&params)?),
+        ]),
+    )?;
     kokone_pipeline::record_header(&mut recorder, robot, calibration, &params, base_time_ns)?;
     recorder.attach("robot.urdf", "application/xml", base_time_ns, kokone_model::urdf::urdf(robot).as_bytes())?;
     recorder.flush()?;

@@ -1,0 +1,40 @@
+//! Creating recording files: their default names, the metadata every one carries, and the
+//! wall-clock base time of real-time sessions. Shared by `walk`/`run` and `replay`.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use anyhow::Context;
+use kokone_log::Recorder;
+
+/// `<prefix>-<UTC time>.mcap` beside `dir_of` (or in the current folder).
+pub fn stamped_path(dir_of: Option<&Path>, prefix: &str) -> PathBuf {
+    let stamp = humantime::format_rfc3339_seconds(SystemTime::now()).to_string().replace(':', "-");
+    let name = format!("{prefix}-{stamp}.mcap");
+    dir_of.map_or_else(|| PathBuf::from(&name), |p| p.with_file_name(&name))
+}
+
+/// `<input stem>-<what>-<UTC time>.mcap` beside `input`.
+pub fn derived_path(input: &Path, what: &str) -> PathBuf {
+    let stem = input.file_stem().map_or("recording".into(), |s| s.to_string_lossy().into_owned());
+    stamped_path(Some(input), &format!("{stem}-{what}"))
+}
+
+/// Nanoseconds since the Unix epoch: the base time of recordings made in real time.
+pub fn wall_clock_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// Creates the recording `out` with the session metadata: the Kokone version, the command line,
+/// and `extra`.
+pub fn create(out: &Path, extra: BTreeMap<String, String>) -> anyhow::Result<Recorder<BufWriter<File>>> {
+    let file = File::create(out)
+        .with_context(|| format!("cannot create recording {}; choose another --out", out.display()))?;
+    let mut metadata = extra;
+    metadata.insert("kokone_version".to_string(), env!("CARGO_PKG_VERSION").to_string());
+    metadata.insert("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "));
+    Recorder::new(BufWriter::new(file), &metadata).with_context(|| format!("cannot write {}", out.display()))
+}
