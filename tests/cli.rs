@@ -100,7 +100,9 @@ fn a_ga_that_does_not_converge_says_so() {
         "--foot-in-hip",
         "0.021511,-0.0225,-0.197201",
     ]);
-    assert!(out.status.success(), "not converging is a result");
+    // Not converging is a result (printed in full) and a failure of the command (exit 1, as
+    // the closed form's on an unreachable foot).
+    assert_eq!(out.status.code(), Some(1));
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["ga"]["converged"], false);
     assert_eq!(v["ga"]["generations"], 3);

@@ -149,11 +149,15 @@ pub struct GaResult {
     pub evaluations: u64,
 }
 
+/// The largest population a solve accepts (a population of 100 000 legs takes about 10 MB of
+/// buffers; anything larger is a typo, not a search).
+pub const MAX_POPULATION: usize = 100_000;
+
 /// Invalid options: the only error of the GA (not converging is a result).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GaError {
     /// An option is outside its meaningful range.
-    #[error("GA option {option} = {value} is invalid: {expected}")]
+    #[error("GA option {option} = {} is invalid: {expected}", kokone_model::Num(*value))]
     InvalidOption {
         /// The field of [`GaOptions`].
         option: &'static str,
@@ -170,7 +174,12 @@ impl GaOptions {
         let check = |option, value: f64, ok: bool, expected| {
             if ok { Ok(()) } else { Err(GaError::InvalidOption { option, value, expected }) }
         };
-        check("population_size", self.population_size as f64, self.population_size >= 2, "at least 2")?;
+        check(
+            "population_size",
+            self.population_size as f64,
+            (2..=MAX_POPULATION).contains(&self.population_size),
+            "between 2 and 100000",
+        )?;
         let p = |v: f64| (0.0..=1.0).contains(&v);
         check("crossover_probability", self.crossover_probability, p(self.crossover_probability), "in [0, 1]")?;
         check("mutation_probability", self.mutation_probability, p(self.mutation_probability), "in [0, 1]")?;

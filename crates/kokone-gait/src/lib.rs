@@ -87,7 +87,7 @@ impl PlannedPose {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GaitError {
     /// A parameter is out of its meaningful range.
-    #[error("gait parameter {parameter} = {value}: {expected}")]
+    #[error("gait parameter {parameter} = {}: {expected}", kokone_model::Num(*value))]
     InvalidParameter {
         /// The parameter's name.
         parameter: &'static str,
@@ -97,14 +97,14 @@ pub enum GaitError {
         expected: &'static str,
     },
     /// A pose cannot be reached by a leg.
-    #[error("pose {pose} ({phase}): {source}")]
+    #[error("pose {pose} ({phase}): {error}")]
     Unreachable {
         /// Pose index.
         pose: u32,
         /// Its phase.
         phase: String,
         /// The kinematic reason.
-        source: ModelError,
+        error: ModelError,
     },
     /// A pose's centre of mass is not safely inside its support polygon.
     #[error(

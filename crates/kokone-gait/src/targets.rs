@@ -136,7 +136,7 @@ pub fn plan_keyframes(robot: &Robot, file: &TargetsFile, min_margin_m: f64) -> R
             (false, false) => return Err(GaitError::NoSupport { pose: index, phase }),
         };
         let stability = assess(robot, support, &hip, &right, &left, &reference)
-            .map_err(|source| GaitError::Unreachable { pose: index, phase: phase.clone(), source })?;
+            .map_err(|error| GaitError::Unreachable { pose: index, phase: phase.clone(), error })?;
         if stability.margin_m < min_margin_m {
             return Err(GaitError::Unstable { pose: index, phase, margin_m: stability.margin_m, min_margin_m });
         }

@@ -148,7 +148,7 @@ struct Planner<'a> {
 impl Planner<'_> {
     fn pose(&mut self, phase: &str, support: Support, hip_rule: HipRule) -> Result<(), GaitError> {
         let index = self.poses.len() as u32;
-        let unreachable = |source| GaitError::Unreachable { pose: index, phase: phase.to_string(), source };
+        let unreachable = |error| GaitError::Unreachable { pose: index, phase: phase.to_string(), error };
         match hip_rule {
             HipRule::Centred { height_m } => {
                 let (r, l) = (self.feet.right, self.feet.left);

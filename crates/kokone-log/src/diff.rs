@@ -1,7 +1,7 @@
 //! Comparing two recordings channel by channel and message by message.
 //!
 //! Messages of a channel are compared in order, as JSON: same keys, same strings and integers,
-//! floats within a tolerance. Log times and fields that carry a wall clock (`timestamp`,
+//! floats within a tolerance; a payload that is not JSON is compared byte for byte. Log times and fields that carry a wall clock (`timestamp`,
 //! `port_time_s`) are ignored, and so is the session metadata (command line, paths).
 
 use serde::Serialize;
@@ -40,6 +40,8 @@ pub struct ChannelDiff {
     pub b_messages: usize,
     /// Messages that differ (beyond the tolerance), counting missing ones.
     pub differing: usize,
+    /// Messages (of either side) whose payload is not valid JSON: compared byte for byte.
+    pub not_json: usize,
     /// The first difference.
     pub first: Option<Divergence>,
 }
@@ -60,25 +62,57 @@ impl DiffReport {
     }
 }
 
-/// Compares recordings `a` and `b`.
+/// A message's payload: JSON, or the raw bytes of one that does not parse.
+enum Payload<'a> {
+    Json(Value),
+    Raw(&'a [u8]),
+}
+
+impl Payload<'_> {
+    /// The payload for a report: its JSON, or a string saying it is not JSON.
+    fn shown(&self) -> Value {
+        match self {
+            Payload::Json(v) => v.clone(),
+            Payload::Raw(b) => {
+                let text = String::from_utf8_lossy(&b[..b.len().min(120)]).into_owned();
+                Value::String(format!("<not JSON, {} bytes: {text:?}>", b.len()))
+            }
+        }
+    }
+}
+
+fn payloads<'a>(rec: &'a Recording, topic: &str) -> Vec<Payload<'a>> {
+    rec.messages
+        .iter()
+        .filter(|m| m.topic == topic)
+        .map(|m| serde_json::from_slice(&m.data).map_or(Payload::Raw(&m.data), Payload::Json))
+        .collect()
+}
+
+/// Compares recordings `a` and `b`. Payloads that are not valid JSON are compared byte for
+/// byte (and counted in [`ChannelDiff::not_json`]).
 pub fn diff(a: &Recording, b: &Recording, tolerance: f64) -> DiffReport {
-    let mut topics: Vec<String> = a.channels.values().chain(b.channels.values()).map(|c| c.0.clone()).collect();
+    let mut topics: Vec<String> = a.channels.values().chain(b.channels.values()).map(|c| c.topic.clone()).collect();
     topics.sort();
     topics.dedup();
     let channels = topics
         .into_iter()
         .map(|topic| {
-            let ma: Vec<Value> =
-                a.messages.iter().filter(|m| m.topic == topic).map(|m| m.json().unwrap_or(Value::Null)).collect();
-            let mb: Vec<Value> =
-                b.messages.iter().filter(|m| m.topic == topic).map(|m| m.json().unwrap_or(Value::Null)).collect();
+            let ma = payloads(a, &topic);
+            let mb = payloads(b, &topic);
+            let not_json = ma.iter().chain(&mb).filter(|p| matches!(p, Payload::Raw(_))).count();
             let mut differing = 0;
             let mut first = None;
             for i in 0..ma.len().max(mb.len()) {
                 let (x, y) = (ma.get(i), mb.get(i));
                 let found = match (x, y) {
-                    (Some(x), Some(y)) => first_difference(x, y, "", tolerance),
-                    _ => Some((String::new(), x.cloned().unwrap_or(Value::Null), y.cloned().unwrap_or(Value::Null))),
+                    (Some(Payload::Json(x)), Some(Payload::Json(y))) => first_difference(x, y, "", tolerance),
+                    (Some(Payload::Raw(x)), Some(Payload::Raw(y))) if x == y => None,
+                    _ => Some((
+                        String::new(),
+                        x.map_or(Value::Null, Payload::shown),
+                        y.map_or(Value::Null, Payload::shown),
+                    )),
                 };
                 if let Some((path, va, vb)) = found {
                     differing += 1;
@@ -88,13 +122,13 @@ pub fn diff(a: &Recording, b: &Recording, tolerance: f64) -> DiffReport {
                             path,
                             a: va,
                             b: vb,
-                            a_message: x.cloned().unwrap_or(Value::Null),
-                            b_message: y.cloned().unwrap_or(Value::Null),
+                            a_message: x.map_or(Value::Null, Payload::shown),
+                            b_message: y.map_or(Value::Null, Payload::shown),
                         });
                     }
                 }
             }
-            ChannelDiff { topic, a_messages: ma.len(), b_messages: mb.len(), differing, first }
+            ChannelDiff { topic, a_messages: ma.len(), b_messages: mb.len(), differing, not_json, first }
         })
         .collect();
     DiffReport { channels, tolerance }
@@ -173,5 +207,42 @@ mod tests {
         let c = json!({"servos": [{"pulse": 1500}]});
         assert_eq!(first_difference(&a, &c, "", 1e-9).unwrap().0, "/servos/1");
         assert_eq!(first_difference(&json!("a"), &json!("b"), "", 1.0).unwrap().0, "");
+    }
+}
+
+#[cfg(test)]
+mod raw_tests {
+    use super::*;
+    use crate::reader::{ChannelInfo, RecordedMessage};
+
+    fn recording(payloads: &[&[u8]]) -> Recording {
+        let mut rec = Recording::default();
+        rec.channels
+            .insert(1, ChannelInfo { topic: "/x".into(), schema_name: String::new(), message_encoding: "json".into() });
+        for (i, p) in payloads.iter().enumerate() {
+            rec.messages.push(RecordedMessage {
+                topic: "/x".into(),
+                schema_name: String::new(),
+                sequence: i as u32,
+                log_time_ns: 0,
+                data: p.to_vec(),
+            });
+        }
+        rec
+    }
+
+    #[test]
+    fn payloads_that_are_not_json_are_compared_byte_for_byte() {
+        let a = recording(&[b"{\"a\":1}", b"{not json"]);
+        let same = diff(&a, &recording(&[b"{\"a\":1}", b"{not json"]), 1e-9);
+        assert!(same.equal());
+        assert_eq!(same.channels[0].not_json, 2);
+        let other = diff(&a, &recording(&[b"{\"a\":1}", b"{not jsoN"]), 1e-9);
+        assert!(!other.equal(), "two different broken payloads are not equal");
+        let d = other.channels[0].first.as_ref().unwrap();
+        assert_eq!(d.index, 1);
+        assert!(d.a.as_str().unwrap().contains("not JSON"), "{d:?}");
+        let half = diff(&a, &recording(&[b"{\"a\":1}", b"null"]), 1e-9);
+        assert!(!half.equal(), "a broken payload is not equal to null");
     }
 }

@@ -4,12 +4,12 @@
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
     /// The MCAP writer or reader failed.
-    #[error("recording {context}: {source}")]
+    #[error("recording {context}: {error}")]
     Mcap {
         /// What was being done.
         context: String,
         /// The MCAP error.
-        source: mcap::McapError,
+        error: mcap::McapError,
     },
     /// A message could not be serialised or parsed.
     #[error("recording: message on {topic}: {cause}")]
@@ -28,5 +28,5 @@ pub enum LogError {
 }
 
 pub(crate) fn mcap_error(context: &str) -> impl FnOnce(mcap::McapError) -> LogError + '_ {
-    move |source| LogError::Mcap { context: context.to_string(), source }
+    move |error| LogError::Mcap { context: context.to_string(), error }
 }

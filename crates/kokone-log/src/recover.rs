@@ -1,11 +1,12 @@
-//! Salvaging a truncated or unfinished recording into a valid, indexed file.
+//! Salvaging a truncated, unfinished or damaged recording into a valid, indexed file: every
+//! message of every intact chunk, whatever lies between them.
 
 use std::io::{Seek, Write};
 
 use serde::Serialize;
 
 use crate::error::{LogError, mcap_error};
-use crate::reader::Recording;
+use crate::reader::{Damage, Recording};
 use crate::recorder::write_options;
 
 /// What a recovery kept and lost.
@@ -19,11 +20,15 @@ pub struct RecoverReport {
     pub attachments: usize,
     /// Metadata records kept.
     pub metadata: usize,
-    /// Whether the source had its footer (nothing to recover).
+    /// Whether the source had its footer and no damage (nothing to recover).
     pub source_complete: bool,
-    /// Where reading the source stopped, if it was damaged: the bytes after it are lost.
-    pub damage: Option<String>,
-    /// Whether messages may have been lost (damage before the end of the data section).
+    /// Every damaged stretch of the source that was skipped, with the messages lost in it
+    /// where that is known.
+    pub damage: Vec<Damage>,
+    /// Messages known to be lost, when the sequence numbers or the summary tell.
+    pub messages_lost: Option<u64>,
+    /// Whether messages may have been lost: a damaged stretch before the data section's end
+    /// (a file that merely stops at a record boundary lost nothing it had written).
     pub lost_some: bool,
 }
 
@@ -48,12 +53,12 @@ pub fn recover<W: Write + Seek>(source: &Recording, out: W) -> Result<(W, Recove
         schema_ids.insert(name.clone(), id);
     }
     let mut channel_ids = std::collections::BTreeMap::new();
-    for (topic, schema, encoding) in source.channels.values() {
-        let schema_id = schema_ids.get(schema).copied().unwrap_or(0);
+    for c in source.channels.values() {
+        let schema_id = schema_ids.get(&c.schema_name).copied().unwrap_or(0);
         let id = writer
-            .add_channel(schema_id, topic, encoding, &std::collections::BTreeMap::new())
+            .add_channel(schema_id, &c.topic, &c.message_encoding, &std::collections::BTreeMap::new())
             .map_err(mcap_error("channel"))?;
-        channel_ids.insert(topic.clone(), id);
+        channel_ids.insert(c.topic.clone(), id);
     }
     for (name, metadata) in &source.metadata {
         writer
@@ -72,8 +77,10 @@ pub fn recover<W: Write + Seek>(source: &Recording, out: W) -> Result<(W, Recove
             .map_err(mcap_error("attachment"))?;
     }
     for m in &source.messages {
+        // Every message's topic is a declared channel's (the reader drops the others).
+        let Some(&channel_id) = channel_ids.get(&m.topic) else { continue };
         let header = mcap::records::MessageHeader {
-            channel_id: channel_ids[&m.topic],
+            channel_id,
             sequence: m.sequence,
             log_time: m.log_time_ns,
             publish_time: m.log_time_ns,
@@ -86,9 +93,10 @@ pub fn recover<W: Write + Seek>(source: &Recording, out: W) -> Result<(W, Recove
         channels: source.channels.len(),
         attachments: source.attachments.len(),
         metadata: source.metadata.len(),
-        source_complete: source.complete,
+        source_complete: source.is_sound(),
         damage: source.damage.clone(),
-        lost_some: source.damage.is_some() && !source.data_end,
+        messages_lost: source.messages_lost(),
+        lost_some: source.damage.iter().any(|d| d.messages_lost != Some(0)),
     };
     Ok((writer.into_inner(), report))
 }

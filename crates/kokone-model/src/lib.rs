@@ -21,6 +21,7 @@ pub mod description;
 mod error;
 pub mod frames;
 pub mod ik;
+mod num;
 mod robot;
 pub mod urdf;
 
@@ -28,4 +29,5 @@ pub use description::{LEG_JOINTS, RobotDescription};
 pub use error::ModelError;
 pub use frames::Side;
 pub use ik::Solutions;
+pub use num::Num;
 pub use robot::{Leg, LegFrames, LegJoints, Robot};

@@ -101,6 +101,8 @@ pub trait Control {
     fn generation(&mut self, _report: &GenerationReport) {}
     /// After every pose.
     fn pose_done(&mut self, _pose: &PlannedPose) {}
+    /// After every frame a replay sent.
+    fn frame_sent(&mut self) {}
 }
 
 /// A recorded IK stage, to re-run only the stages after it (`replay --from encode`).
@@ -125,22 +127,22 @@ pub enum PipelineError {
     #[error(transparent)]
     Log(#[from] LogError),
     /// A leg could not reach its pose (closed form).
-    #[error("pose {pose}, {leg} leg: {source}")]
+    #[error("pose {pose}, {leg} leg: {error}")]
     Ik {
         /// Pose index.
         pose: u32,
         /// Leg.
         leg: Side,
         /// Why.
-        source: ModelError,
+        error: ModelError,
     },
     /// The GA options are invalid.
-    #[error("pose {pose}: {source}")]
+    #[error("pose {pose}: {error}")]
     Ga {
         /// Pose index.
         pose: u32,
         /// Why.
-        source: kokone_ga::GaError,
+        error: kokone_ga::GaError,
     },
     /// The GA did not converge and unconverged frames are not sent.
     #[error(
@@ -157,12 +159,12 @@ pub enum PipelineError {
         target: f64,
     },
     /// The encoder refused the frame (nothing was sent), or the port failed.
-    #[error("pose {pose}: {source}")]
+    #[error("pose {pose}: {error}")]
     Ssc32 {
         /// Pose index.
         pose: u32,
         /// Why.
-        source: Ssc32Error,
+        error: Ssc32Error,
     },
     /// The caller asked to stop.
     #[error("stopped at pose {pose} on request")]
@@ -287,7 +289,7 @@ pub fn run<W: Write + Seek, P: Port>(
     Ok(summary)
 }
 
-fn duration_ns(d: Duration) -> u64 {
+pub(crate) fn duration_ns(d: Duration) -> u64 {
     d.as_nanos().min(u128::from(u64::MAX)) as u64
 }
 
@@ -364,10 +366,10 @@ fn run_pose<W: Write + Seek, P: Port>(
                 s
             }
             (Solver::Analytic, None) => {
-                let q = leg.ik_nearest(&target, &reference[k]).map_err(|source| PipelineError::Ik {
+                let q = leg.ik_nearest(&target, &reference[k]).map_err(|error| PipelineError::Ik {
                     pose: index,
                     leg: side,
-                    source,
+                    error,
                 })?;
                 let (dp, dr) = frames::pose_error(&leg.hip_from_foot(&q), &target);
                 IkSolution {
@@ -389,7 +391,7 @@ fn run_pose<W: Write + Seek, P: Port>(
                 let mut observer =
                     GaRecorder { recorder: &mut *recorder, time_ns: t, control: &mut *control, error: None };
                 let result = kokone_ga::solve(leg, &target, index, &options, &mut observer)
-                    .map_err(|source| PipelineError::Ga { pose: index, source })?;
+                    .map_err(|error| PipelineError::Ga { pose: index, error })?;
                 if let Some(e) = observer.error {
                     return Err(e.into());
                 }
@@ -440,7 +442,7 @@ fn run_pose<W: Write + Seek, P: Port>(
     let prev: Vec<(&str, f64)> = previous.iter().map(|(n, a)| (n.as_str(), *a)).collect();
     let options = EncodeOptions { speed_policy: config.speed_policy, ..EncodeOptions::timed(pose.duration_s) };
     let encoded = kokone_ssc32::encode(calibration, &frame, &prev, &options)
-        .map_err(|source| PipelineError::Ssc32 { pose: index, source })?;
+        .map_err(|error| PipelineError::Ssc32 { pose: index, error })?;
     recorder.write(
         Topic::Ssc32Command,
         t,
@@ -466,7 +468,7 @@ fn run_pose<W: Write + Seek, P: Port>(
     *previous = frame.iter().map(|(n, a)| (n.to_string(), *a)).collect();
     // Send, then wait out the pose on the port's clock.
     if let Some(tr) = transport {
-        let ssc = |source| PipelineError::Ssc32 { pose: index, source };
+        let ssc = |error| PipelineError::Ssc32 { pose: index, error };
         // Wait for the pose's start (the previous pose's move time) before sending.
         wait_until(tr, recorder, config, control, port_epoch, Duration::from_secs_f64(start_s), summary, index)?;
         tr.send(&encoded.bytes).map_err(ssc)?;

@@ -1,8 +1,10 @@
 //! Replaying a recording: its SSC-32 frames re-sent on their recorded schedule, and the stages
 //! of a recording taken up again from any recorded stage.
 //!
-//! Before anything is sent, every frame is parsed and checked against the current
-//! calibration: only servo moves, on calibrated channels, inside each servo's pulse limits.
+//! Before anything is sent, every frame of the schedule is run through the current
+//! calibration's [`MotionGuard`]: only servo moves, on calibrated channels, inside each servo's
+//! pulse limits, no faster than the servos' rated speed (the same rule the transport applies
+//! to every send).
 //! A recording made with another robot description or calibration is refused unless forced.
 
 use std::io::{Seek, Write};
@@ -13,8 +15,7 @@ use kokone_log::foxglove::LogLevel;
 use kokone_log::messages::{IkSolution, PlanTarget, ReplayFrame, Ssc32Command};
 use kokone_log::{LogError, Recorder, Recording, Topic};
 use kokone_model::{Robot, Side};
-use kokone_ssc32::protocol::{self, Command, Event};
-use kokone_ssc32::{Calibration, Port, Transport};
+use kokone_ssc32::{Calibration, MotionGuard, Port, Transport};
 use serde::Serialize;
 
 use crate::{Control, GivenIk, PipelineError, log_line};
@@ -89,12 +90,16 @@ pub fn frames(rec: &Recording) -> Result<Vec<Frame>, ReplayError> {
     Ok(out)
 }
 
-/// Refuses a recording made with another robot description or calibration.
+/// Refuses a recording made with another robot description or calibration, or one that does
+/// not say which it was made with (a file cut before its header).
 pub fn check_setup(rec: &Recording, robot: &Robot, calibration: &Calibration) -> Result<(), ReplayError> {
     let same = |topic: Topic, current: serde_json::Value| -> Result<bool, ReplayError> {
         match rec.on(topic).next() {
             Some(m) => Ok(m.json()? == current),
-            None => Ok(false),
+            None => Err(ReplayError::Missing {
+                topic: topic.name(),
+                why: "they say which robot and calibration the frames are for (is the file cut short?)",
+            }),
         }
     };
     let to_value = |v: serde_json::Result<serde_json::Value>| v.unwrap_or(serde_json::Value::Null);
@@ -103,34 +108,6 @@ pub fn check_setup(rec: &Recording, robot: &Robot, calibration: &Calibration) ->
     }
     if !same(Topic::Calibration, to_value(serde_json::to_value(calibration.file())))? {
         return Err(ReplayError::Foreign { what: "calibration" });
-    }
-    Ok(())
-}
-
-/// Parses every frame and checks it against the current calibration.
-pub fn check_frames(frames: &[Frame], calibration: &Calibration) -> Result<(), ReplayError> {
-    for f in frames {
-        let unsafe_frame = |problem: String| ReplayError::UnsafeFrame { pose_index: f.pose_index, problem };
-        let events = protocol::parse(f.command.ascii.as_bytes());
-        let [Event::Line(commands)] = events.as_slice() else {
-            return Err(unsafe_frame(format!("{:?} is not one complete command line", f.command.ascii)));
-        };
-        for c in commands {
-            let Command::Move { servos, .. } = c else {
-                return Err(unsafe_frame(format!("{c:?} is not a servo move")));
-            };
-            for s in servos {
-                let Some((servo, _)) = calibration.servo_on_channel(s.channel) else {
-                    return Err(unsafe_frame(format!("channel {} has no servo in the calibration", s.channel)));
-                };
-                if s.pulse_width_us < servo.min_pulse_width_us || s.pulse_width_us > servo.max_pulse_width_us {
-                    return Err(unsafe_frame(format!(
-                        "servo {} (channel {}) would get {} µs, outside its limits [{}, {}] µs",
-                        servo.joint, s.channel, s.pulse_width_us, servo.min_pulse_width_us, servo.max_pulse_width_us
-                    )));
-                }
-            }
-        }
     }
     Ok(())
 }
@@ -154,30 +131,93 @@ impl Default for ReplayOptions {
     }
 }
 
-/// The frames a replay sends, in order, with their due times (seconds from its start).
-pub fn schedule(frames: &[Frame], options: &ReplayOptions) -> Vec<(u32, f64, Frame)> {
-    let chosen: Vec<&Frame> =
-        frames.iter().filter(|f| f.time_s >= options.start_s && f.time_s <= options.end_s).collect();
-    let Some(first) = chosen.first() else { return Vec::new() };
-    let t0 = first.time_s;
-    // One pass lasts until the last frame's move is done.
-    let last = chosen[chosen.len() - 1];
-    let pass_s = (last.time_s - t0) + f64::from(last.command.time_ms) / 1000.0;
-    let mut out = Vec::new();
-    for pass in 0..options.loops {
-        for f in &chosen {
-            let due = (f64::from(pass) * pass_s + (f.time_s - t0)) / options.rate;
-            out.push((pass, due, (*f).clone()));
+/// One frame of a replay's schedule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scheduled<'a> {
+    /// The pass (0-based).
+    pub pass: u32,
+    /// When it is due, seconds from the replay's start.
+    pub due_s: f64,
+    /// The frame.
+    pub frame: &'a Frame,
+}
+
+/// The frames a replay sends, in order, with their due times: computed as they are taken, so
+/// that any number of loops takes no memory.
+#[derive(Debug, Clone)]
+pub struct Schedule<'a> {
+    chosen: Vec<&'a Frame>,
+    options: ReplayOptions,
+    pass_s: f64,
+}
+
+impl<'a> Schedule<'a> {
+    /// The frames between `start_s` and `end_s`, `loops` times, at `rate`.
+    pub fn new(frames: &'a [Frame], options: &ReplayOptions) -> Self {
+        let chosen: Vec<&Frame> =
+            frames.iter().filter(|f| f.time_s >= options.start_s && f.time_s <= options.end_s).collect();
+        // One pass lasts until the last frame's move is done.
+        let pass_s = match (chosen.first(), chosen.last()) {
+            (Some(first), Some(last)) => (last.time_s - first.time_s) + f64::from(last.command.time_ms) / 1000.0,
+            _ => 0.0,
+        };
+        Schedule { chosen, options: *options, pass_s }
+    }
+
+    /// Frames in all.
+    pub fn len(&self) -> u64 {
+        self.chosen.len() as u64 * u64::from(self.options.loops)
+    }
+
+    /// Whether no frame is chosen.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The schedule, frame by frame.
+    pub fn iter(&self) -> impl Iterator<Item = Scheduled<'a>> + '_ {
+        let t0 = self.chosen.first().map_or(0.0, |f| f.time_s);
+        (0..self.options.loops).flat_map(move |pass| {
+            self.chosen.iter().map(move |f| Scheduled {
+                pass,
+                due_s: (f64::from(pass) * self.pass_s + (f.time_s - t0)) / self.options.rate,
+                frame: f,
+            })
+        })
+    }
+
+    /// When the last move of the schedule is done, seconds from the start.
+    pub fn end_s(&self) -> f64 {
+        match (self.chosen.first(), self.chosen.last(), self.options.loops.checked_sub(1)) {
+            (Some(first), Some(last), Some(passes_before)) => {
+                (f64::from(passes_before) * self.pass_s + (last.time_s - first.time_s)) / self.options.rate
+                    + f64::from(last.command.time_ms) / 1000.0
+            }
+            _ => 0.0,
         }
     }
-    out
+
+    /// Runs every frame, in the order it would be sent, through the guard of the current
+    /// calibration (ranges, limits and speeds): a replay sends nothing unless all pass. Two
+    /// passes cover every transition of any number of loops (each pass repeats the first).
+    pub fn check(&self, calibration: &Calibration) -> Result<(), ReplayError> {
+        let mut guard = MotionGuard::new(calibration);
+        let passes = self.options.loops.min(2);
+        for f in (0..passes).flat_map(|_| self.chosen.iter()) {
+            guard.check(f.command.ascii.as_bytes()).map_err(|e| ReplayError::UnsafeFrame {
+                pose_index: f.pose_index,
+                problem: e.to_string().trim_end_matches("; nothing was sent").to_string(),
+            })?;
+        }
+        Ok(())
+    }
 }
 
 /// Jitter statistics of a replay.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Jitter {
     /// Frames sent.
-    pub frames: usize,
+    pub frames: u64,
     /// Median |sent − due|, seconds.
     pub median_s: f64,
     /// 99th percentile.
@@ -186,51 +226,90 @@ pub struct Jitter {
     pub max_s: f64,
 }
 
-impl Jitter {
-    /// From the per-frame `sent − due`.
-    pub fn of(jitters: &[f64]) -> Jitter {
-        let mut a: Vec<f64> = jitters.iter().map(|j| j.abs()).collect();
-        a.sort_by(f64::total_cmp);
-        if a.is_empty() {
-            return Jitter::default();
+/// Collects |sent − due| in bounded memory (1 µs resolution, 3 significant digits).
+#[derive(Debug, Clone)]
+pub struct JitterStats {
+    histogram: hdrhistogram::Histogram<u64>,
+}
+
+impl Default for JitterStats {
+    fn default() -> Self {
+        JitterStats { histogram: hdrhistogram::Histogram::new(3).unwrap_or_else(|_| unreachable!("3 digits")) }
+    }
+}
+
+impl JitterStats {
+    /// Adds one frame's `sent − due`, seconds.
+    pub fn add(&mut self, jitter_s: f64) {
+        let us = (jitter_s.abs() * 1e6).round().min(u64::MAX as f64) as u64;
+        self.histogram.saturating_record(us);
+    }
+
+    /// The statistics so far.
+    pub fn summary(&self) -> Jitter {
+        let h = &self.histogram;
+        let s = |us: u64| us as f64 / 1e6;
+        Jitter {
+            frames: h.len(),
+            median_s: s(h.value_at_quantile(0.5)),
+            p99_s: s(h.value_at_quantile(0.99)),
+            max_s: s(h.max()),
         }
-        let at = |p: f64| a[((a.len() as f64 - 1.0) * p).round() as usize];
-        Jitter { frames: a.len(), median_s: at(0.5), p99_s: at(0.99), max_s: a[a.len() - 1] }
     }
 }
 
 /// Sends the scheduled frames through `transport`, recording every frame, every byte and the
-/// jitter. Returns the jitter statistics.
+/// jitter. Returns the jitter statistics. A port error is recorded on `/log` before it is
+/// returned. The caller checks the schedule first ([`Schedule::check`]); the transport's guard
+/// checks every frame again as it is sent.
 pub fn replay<W: Write + Seek, P: Port>(
-    scheduled: &[(u32, f64, Frame)],
+    schedule: &Schedule<'_>,
     transport: &mut Transport<P>,
     recorder: &mut Recorder<W>,
     base_time_ns: u64,
     control: &mut dyn Control,
 ) -> Result<Jitter, PipelineError> {
     let mut epoch = transport.port().now();
-    let mut jitters = Vec::with_capacity(scheduled.len());
+    let result = send_all(schedule, transport, recorder, base_time_ns, control, &mut epoch);
+    if let Err(e @ (PipelineError::Ssc32 { .. } | PipelineError::Interrupted { .. })) = &result {
+        let at = transport.port().now().saturating_sub(epoch);
+        let level = if matches!(e, PipelineError::Interrupted { .. }) { LogLevel::Warning } else { LogLevel::Error };
+        log_line(recorder, base_time_ns + crate::duration_ns(at), level, &format!("replay stopped: {e}"))?;
+        recorder.flush()?;
+    }
+    result
+}
+
+fn send_all<W: Write + Seek, P: Port>(
+    schedule: &Schedule<'_>,
+    transport: &mut Transport<P>,
+    recorder: &mut Recorder<W>,
+    base_time_ns: u64,
+    control: &mut dyn Control,
+    epoch: &mut Duration,
+) -> Result<Jitter, PipelineError> {
+    let mut jitters = JitterStats::default();
     let ns = |s: f64| base_time_ns + (s.max(0.0) * 1e9).round() as u64;
-    for (pass, due_s, frame) in scheduled {
+    for Scheduled { pass, due_s, frame } in schedule.iter() {
         let index = frame.pose_index;
         // Wait for the frame's time, holding while paused (the schedule moves with the pause).
         // Compared in whole nanoseconds, so that every wait makes progress.
-        let due = Duration::from_secs_f64(due_s.max(0.0));
+        let due = Duration::try_from_secs_f64(due_s.max(0.0)).unwrap_or(Duration::MAX);
         loop {
             if control.should_stop() {
                 return Err(PipelineError::Interrupted { pose: index });
             }
             if control.paused() {
                 // Hold; the schedule resumes where it stopped. The pause is on /log.
-                let at = transport.port().now().saturating_sub(epoch).as_secs_f64();
+                let at = transport.port().now().saturating_sub(*epoch).as_secs_f64();
                 log_line(recorder, ns(at), LogLevel::Info, &format!("replay paused before pose {index}"))?;
                 recorder.flush()?;
                 let before = transport.port().now();
                 while control.paused() && !control.should_stop() {
                     transport.pause(Duration::from_millis(20));
                 }
-                let held = transport.port().now() - before;
-                epoch += held;
+                let held = transport.port().now().saturating_sub(before);
+                *epoch += held;
                 log_line(
                     recorder,
                     ns(at),
@@ -239,7 +318,7 @@ pub fn replay<W: Write + Seek, P: Port>(
                 )?;
                 continue;
             }
-            let now = transport.port().now().saturating_sub(epoch);
+            let now = transport.port().now().saturating_sub(*epoch);
             if now >= due {
                 break;
             }
@@ -249,37 +328,34 @@ pub fn replay<W: Write + Seek, P: Port>(
                 recorder.flush()?;
             }
         }
-        let sent_s = transport.port().now().saturating_sub(epoch).as_secs_f64();
-        transport
-            .send(frame.command.ascii.as_bytes())
-            .map_err(|source| PipelineError::Ssc32 { pose: index, source })?;
-        recorder.write(Topic::Ssc32Command, ns(*due_s), &frame.command)?;
+        let sent_s = transport.port().now().saturating_sub(*epoch).as_secs_f64();
+        transport.send(frame.command.ascii.as_bytes()).map_err(|error| PipelineError::Ssc32 { pose: index, error })?;
+        recorder.write(Topic::Ssc32Command, ns(due_s), &frame.command)?;
         let jitter_s = sent_s - due_s;
-        jitters.push(jitter_s);
+        jitters.add(jitter_s);
         recorder.write(
             Topic::ReplayFrame,
             ns(sent_s),
             &ReplayFrame {
                 pose_index: index,
-                loop_index: *pass,
-                scheduled_s: *due_s,
+                loop_index: pass,
+                scheduled_s: due_s,
                 sent_s,
                 jitter_s,
-                bytes_len: frame.command.ascii.len() as u32,
+                bytes_len: u32::try_from(frame.command.ascii.len()).unwrap_or(u32::MAX),
             },
         )?;
-        crate::record_transfers(transport, recorder, base_time_ns, epoch)?;
+        crate::record_transfers(transport, recorder, base_time_ns, *epoch)?;
+        control.frame_sent();
     }
     // Let the last move finish before the replay ends.
-    if let Some((_, due_s, last)) = scheduled.last() {
-        let end = Duration::from_secs_f64(due_s + f64::from(last.command.time_ms) / 1000.0);
-        let now = transport.port().now().saturating_sub(epoch);
-        if end > now {
-            transport.pause(end - now);
-        }
+    let end = Duration::try_from_secs_f64(schedule.end_s()).unwrap_or(Duration::MAX);
+    let now = transport.port().now().saturating_sub(*epoch);
+    if end > now {
+        transport.pause(end - now);
     }
-    let stats = Jitter::of(&jitters);
-    let end_s = transport.port().now().saturating_sub(epoch).as_secs_f64();
+    let stats = jitters.summary();
+    let end_s = transport.port().now().saturating_sub(*epoch).as_secs_f64();
     log_line(
         recorder,
         ns(end_s),

@@ -6,12 +6,12 @@ use std::io::Cursor;
 use kokone_gait::{WalkParams, plan_walk};
 use kokone_log::{Recorder, Recording, Topic};
 use kokone_model::Robot;
-use kokone_pipeline::replay::{self, ReplayError, ReplayOptions};
+use kokone_pipeline::replay::{self, ReplayError, ReplayOptions, Schedule};
 use kokone_pipeline::{NoControl, SessionConfig, record_header, run};
 use kokone_ssc32::calibration::CalibrationFile;
 use kokone_ssc32::emulator::PtyEmulator;
 use kokone_ssc32::transport::FlowControl;
-use kokone_ssc32::{Calibration, EmulatedPort, SerialPort, Transport};
+use kokone_ssc32::{Calibration, EmulatedPort, MotionGuard, SerialPort, Transport};
 
 fn walk_recording() -> Recording {
     let robot = Robot::kokone();
@@ -32,7 +32,7 @@ fn walk_recording() -> Recording {
     };
     let mut recorder = Recorder::new(Cursor::new(Vec::new()), &BTreeMap::new()).unwrap();
     record_header(&mut recorder, &robot, &calibration, &params, 0).unwrap();
-    let mut t = Transport::new(EmulatedPort::new());
+    let mut t = Transport::new(EmulatedPort::new(), MotionGuard::new(&calibration));
     run(&robot, &calibration, &plan, None, &SessionConfig::default(), &mut recorder, Some(&mut t), &mut NoControl)
         .unwrap();
     kokone_log::read(&recorder.finish().unwrap().into_inner()).unwrap()
@@ -45,11 +45,12 @@ fn replay_over_a_pty_sends_exactly_the_recorded_commands_in_order() {
     let calibration = Calibration::kokone(robot.description()).unwrap();
     replay::check_setup(&rec, &robot, &calibration).unwrap();
     let frames = replay::frames(&rec).unwrap();
-    replay::check_frames(&frames, &calibration).unwrap();
-    let scheduled = replay::schedule(&frames, &ReplayOptions { rate: 20.0, ..ReplayOptions::default() });
+    let scheduled = Schedule::new(&frames, &ReplayOptions { rate: 20.0, ..ReplayOptions::default() });
+    scheduled.check(&calibration).unwrap();
     assert_eq!(scheduled.len(), 17);
     let emulator = PtyEmulator::start().unwrap();
-    let mut t = Transport::new(SerialPort::open(emulator.path(), FlowControl::None).unwrap());
+    let mut t =
+        Transport::new(SerialPort::open(emulator.path(), FlowControl::None).unwrap(), MotionGuard::new(&calibration));
     let mut recorder = Recorder::new(Cursor::new(Vec::new()), &BTreeMap::new()).unwrap();
     let jitter = replay::replay(&scheduled, &mut t, &mut recorder, 0, &mut NoControl).unwrap();
     // Wait until the emulator has read everything.
@@ -71,17 +72,24 @@ fn replay_over_a_pty_sends_exactly_the_recorded_commands_in_order() {
 #[test]
 fn rate_loop_start_and_end_shape_the_schedule() {
     let frames = replay::frames(&walk_recording()).unwrap();
-    let all = replay::schedule(&frames, &ReplayOptions::default());
+    let schedule = |o: &ReplayOptions| -> Vec<(u32, f64, u32)> {
+        Schedule::new(&frames, o).iter().map(|s| (s.pass, s.due_s, s.frame.pose_index)).collect()
+    };
+    let all = schedule(&ReplayOptions::default());
     assert_eq!(all.len(), 17);
     assert!((all[1].1 - 0.8).abs() < 1e-9);
-    let fast = replay::schedule(&frames, &ReplayOptions { rate: 2.0, loops: 2, ..ReplayOptions::default() });
+    let fast = schedule(&ReplayOptions { rate: 2.0, loops: 2, ..ReplayOptions::default() });
     assert_eq!(fast.len(), 34);
     assert!((fast[1].1 - 0.4).abs() < 1e-9);
     // The second pass starts after the first one's last move (16 × 0.8 s + 0.8 s), halved.
     assert!((fast[17].1 - 6.8).abs() < 1e-9, "{}", fast[17].1);
-    let window = replay::schedule(&frames, &ReplayOptions { start_s: 1.6, end_s: 4.0, ..ReplayOptions::default() });
-    assert_eq!(window.iter().map(|f| f.2.pose_index).collect::<Vec<_>>(), [2, 3, 4, 5]);
+    let window = schedule(&ReplayOptions { start_s: 1.6, end_s: 4.0, ..ReplayOptions::default() });
+    assert_eq!(window.iter().map(|f| f.2).collect::<Vec<_>>(), [2, 3, 4, 5]);
     assert_eq!(window[0].1, 0.0, "the window starts at once");
+    // A million loops take no memory: the schedule is computed as it is taken.
+    let many = Schedule::new(&frames, &ReplayOptions { loops: 1_000_000, ..ReplayOptions::default() });
+    assert_eq!(many.len(), 17_000_000);
+    assert_eq!(many.iter().nth(16_999_999).map(|s| s.pass), Some(999_999));
 }
 
 #[test]
@@ -94,7 +102,7 @@ fn frames_outside_the_current_limits_and_foreign_setups_are_refused() {
     let narrow = Calibration::new(file, robot.description()).unwrap();
     assert!(matches!(replay::check_setup(&rec, &robot, &narrow), Err(ReplayError::Foreign { what: "calibration" })));
     let frames = replay::frames(&rec).unwrap();
-    match replay::check_frames(&frames, &narrow) {
+    match Schedule::new(&frames, &ReplayOptions::default()).check(&narrow) {
         Err(ReplayError::UnsafeFrame { pose_index: 0, problem }) => {
             assert!(
                 problem.contains("right_knee_pitch (channel 3) would get 1481 µs, outside its limits [1000, 1400]"),
@@ -119,4 +127,138 @@ fn the_recorded_plan_and_ik_stage_read_back() {
     let ik = replay::ik_from(&rec, plan.len()).unwrap();
     assert_eq!(ik.len(), 17);
     assert!(ik.iter().all(|g| g.solutions[0].solver == "analytic" && g.generations.is_empty()));
+}
+
+/// An independent statement of the rule: calibrated channel, pulse inside the servo's limits,
+/// no faster than the rated speed from the last pulse sent on that channel (T, or S if slower;
+/// neither: at once), one microsecond of rounding forgiven.
+fn obeys_the_rule(bytes: &[u8], calibration: &Calibration) -> Result<(), String> {
+    use kokone_ssc32::protocol::{Command, Event, parse};
+    let rated = calibration.rated_speed_rad_per_s();
+    let mut last: BTreeMap<u8, u16> = BTreeMap::new();
+    for event in parse(bytes) {
+        let Event::Line(commands) = event else { return Err(format!("not a valid line: {event:?}")) };
+        for c in commands {
+            let Command::Move { servos, time_ms } = c else { continue };
+            for s in servos {
+                let Some((servo, _)) = calibration.servo_on_channel(s.channel) else {
+                    return Err(format!("channel {} is not calibrated", s.channel));
+                };
+                if !(servo.min_pulse_width_us..=servo.max_pulse_width_us).contains(&s.pulse_width_us) {
+                    return Err(format!("pulse {} on channel {}", s.pulse_width_us, s.channel));
+                }
+                if let Some(&before) = last.get(&s.channel) {
+                    let delta = f64::from(s.pulse_width_us.abs_diff(before));
+                    let mut given = time_ms.map_or(0.0, |t| f64::from(t) / 1000.0);
+                    if let Some(v) = s.speed_us_per_s.filter(|&v| v > 0) {
+                        given = given.max(delta / f64::from(v));
+                    }
+                    let speed = (delta - 1.0).max(0.0) / servo.us_per_rad / given;
+                    if delta > 1.0 && speed > rated * (1.0 + 1e-9) {
+                        return Err(format!("channel {}: {speed} rad/s > {rated}", s.channel));
+                    }
+                }
+                last.insert(s.channel, s.pulse_width_us);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Edits of a recorded frame: another pulse on a servo, another or no move time, a speed.
+#[derive(Debug, Clone)]
+struct Edit {
+    frame: usize,
+    servo: usize,
+    pulse_width_us: u16,
+    time_ms: Option<u16>,
+    speed_us_per_s: Option<u32>,
+}
+
+fn edit_strategy() -> impl proptest::strategy::Strategy<Value = Vec<Edit>> {
+    use proptest::prelude::*;
+    proptest::collection::vec(
+        (0usize..17, 0usize..22, 500u16..=2500, proptest::option::of(0u16..1500), proptest::option::of(1u32..4000))
+            .prop_map(|(frame, servo, pulse_width_us, time_ms, speed_us_per_s)| Edit {
+                frame,
+                servo,
+                pulse_width_us,
+                time_ms,
+                speed_us_per_s,
+            }),
+        1..4,
+    )
+}
+
+fn edited(frames: &[replay::Frame], edits: &[Edit]) -> Vec<replay::Frame> {
+    use kokone_ssc32::protocol::{Command, ServoMove, to_bytes};
+    let mut frames = frames.to_vec();
+    for e in edits {
+        let n = frames.len();
+        let f = &mut frames[e.frame % n];
+        let k = e.servo % f.command.servos.len();
+        f.command.servos[k].pulse_width_us = e.pulse_width_us;
+        f.command.servos[k].speed_us_per_s = e.speed_us_per_s;
+        f.command.time_ms = e.time_ms.unwrap_or(0);
+        let servos = f
+            .command
+            .servos
+            .iter()
+            .map(|s| ServoMove {
+                channel: s.channel,
+                pulse_width_us: s.pulse_width_us,
+                speed_us_per_s: s.speed_us_per_s,
+            })
+            .collect();
+        f.command.ascii =
+            String::from_utf8(to_bytes(&[Command::Move { servos, time_ms: e.time_ms }])).unwrap_or_default();
+    }
+    frames
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 200, ..Default::default() })]
+
+    /// Whatever a recording's frames say, the bytes that reach the port obey the rule: the
+    /// schedule check refuses the replay before anything is sent, and the transport's guard
+    /// stops a replay that skipped the check at the first unsafe frame.
+    #[test]
+    fn no_replayed_byte_breaks_the_speed_or_range_rule(edits in edit_strategy()) {
+        let robot = Robot::kokone();
+        let calibration = Calibration::kokone(robot.description()).unwrap();
+        let frames = edited(&replay::frames(&walk_recording()).unwrap(), &edits);
+        let schedule = Schedule::new(&frames, &ReplayOptions { loops: 2, ..ReplayOptions::default() });
+        let checked = schedule.check(&calibration);
+        let mut t = Transport::new(kokone_ssc32::MockPort::idle_board(), MotionGuard::new(&calibration));
+        let mut recorder = Recorder::new(Cursor::new(Vec::new()), &BTreeMap::new()).unwrap();
+        let sent = replay::replay(&schedule, &mut t, &mut recorder, 0, &mut NoControl);
+        let written = t.port().written().to_vec();
+        proptest::prop_assert!(obeys_the_rule(&written, &calibration).is_ok(), "{:?}", obeys_the_rule(&written, &calibration));
+        // The check and the guard agree: a schedule the check refuses does not get through whole.
+        proptest::prop_assert_eq!(checked.is_ok(), sent.is_ok(), "check {:?} vs send {:?}", checked, sent.err());
+        if checked.is_err() {
+            let log = kokone_log::read(&recorder.finish().unwrap().into_inner()).unwrap();
+            let last = log.on(Topic::Log).last().map(|m| m.json().unwrap()["message"].to_string());
+            proptest::prop_assert!(last.is_some_and(|m| m.contains("replay stopped")), "the refusal is on /log");
+        }
+    }
+}
+
+#[test]
+fn a_port_error_during_a_replay_is_recorded_on_log() {
+    let rec = walk_recording();
+    let robot = Robot::kokone();
+    let calibration = Calibration::kokone(robot.description()).unwrap();
+    let frames = replay::frames(&rec).unwrap();
+    let schedule = Schedule::new(&frames, &ReplayOptions { rate: 10.0, ..ReplayOptions::default() });
+    let mut port = kokone_ssc32::MockPort::idle_board();
+    port.vanish_after_writes(3);
+    let mut t = Transport::new(port, MotionGuard::new(&calibration));
+    let mut recorder = Recorder::new(Cursor::new(Vec::new()), &BTreeMap::new()).unwrap();
+    let err = replay::replay(&schedule, &mut t, &mut recorder, 0, &mut NoControl).unwrap_err();
+    assert!(err.to_string().contains("vanished"), "{err}");
+    let log = kokone_log::read(&recorder.finish().unwrap().into_inner()).unwrap();
+    let last = log.on(Topic::Log).last().unwrap().json().unwrap();
+    assert_eq!(last["level"], 4, "an error");
+    assert!(last["message"].as_str().unwrap().contains("vanished"), "{last}");
 }

@@ -9,7 +9,12 @@ use kokone_log::messages::{IkSolution, PlanTarget, Ssc32Command};
 use kokone_log::{Recorder, Recording, Topic};
 use kokone_model::{Robot, Side};
 use kokone_pipeline::{NoControl, PipelineError, SessionConfig, Solver, record_header, run};
-use kokone_ssc32::{Calibration, EmulatedPort, MockPort, Port, Ssc32Error, Transport};
+use kokone_ssc32::{Calibration, EmulatedPort, MockPort, MotionGuard, Port, Ssc32Error, Transport};
+
+fn guard() -> MotionGuard {
+    let robot = Robot::kokone();
+    MotionGuard::new(&Calibration::kokone(robot.description()).unwrap())
+}
 
 fn setup() -> (Robot, Calibration, Vec<PlannedPose>) {
     let robot = Robot::kokone();
@@ -50,7 +55,7 @@ fn record<P: Port>(
 
 fn walk_recording(solver: Solver) -> (Recording, EmulatedPort) {
     let (_, _, plan) = setup();
-    let mut t = Transport::new(EmulatedPort::new());
+    let mut t = Transport::new(EmulatedPort::new(), guard());
     let (bytes, result) = record(&plan, &SessionConfig { solver, ..SessionConfig::default() }, Some(&mut t));
     result.unwrap();
     (kokone_log::read(&bytes).unwrap(), t.port().clone())
@@ -139,7 +144,7 @@ fn the_emulator_received_exactly_the_recorded_commands_in_order() {
 fn offline_recordings_are_deterministic() {
     let (_, _, plan) = setup();
     let run_once = || {
-        let mut t = Transport::new(EmulatedPort::new());
+        let mut t = Transport::new(EmulatedPort::new(), guard());
         record(&plan, &SessionConfig { solver: small_ga(), ..SessionConfig::default() }, Some(&mut t)).0
     };
     assert_eq!(run_once(), run_once(), "same inputs and seed, same bytes");
@@ -149,7 +154,7 @@ fn offline_recordings_are_deterministic() {
 fn an_unconverged_ga_sends_nothing_for_that_pose() {
     let (_, _, plan) = setup();
     let solver = Solver::Ga(GaOptions { max_generations: 2, max_restarts: 0, ..GaOptions::default() });
-    let mut t = Transport::new(EmulatedPort::new());
+    let mut t = Transport::new(EmulatedPort::new(), guard());
     let (bytes, result) = record(&plan, &SessionConfig { solver, ..SessionConfig::default() }, Some(&mut t));
     assert!(matches!(result, Err(PipelineError::NotConverged { pose: 0, leg: Side::Right, .. })), "{result:?}");
     assert!(t.port().board().received().is_empty(), "nothing reached the port");
@@ -160,7 +165,7 @@ fn an_unconverged_ga_sends_nothing_for_that_pose() {
     assert!(log[0].contains("did not converge"), "{log:?}");
     // With the user's consent, it is sent.
     let solver = Solver::Ga(GaOptions { max_generations: 2, max_restarts: 0, ..GaOptions::default() });
-    let mut t = Transport::new(EmulatedPort::new());
+    let mut t = Transport::new(EmulatedPort::new(), guard());
     let (_, result) =
         record(&plan[..1], &SessionConfig { solver, send_unconverged: true, ..SessionConfig::default() }, Some(&mut t));
     assert!(result.is_ok());
@@ -173,10 +178,10 @@ fn a_vanishing_port_stops_the_session_and_keeps_the_recording() {
     let mut port = MockPort::new();
     port.answer(&[b'.'; 64]);
     port.vanish_after_writes(6); // three poses: a frame and a Q each
-    let mut t = Transport::new(port);
+    let mut t = Transport::new(port, guard());
     let (bytes, result) = record(&plan, &SessionConfig::default(), Some(&mut t));
     match result {
-        Err(PipelineError::Ssc32 { pose: 3, source: Ssc32Error::PortVanished { .. } }) => {}
+        Err(PipelineError::Ssc32 { pose: 3, error: Ssc32Error::PortVanished { .. } }) => {}
         other => panic!("{other:?}"),
     }
     let rec = kokone_log::read(&bytes).unwrap();
@@ -191,7 +196,7 @@ fn a_vanishing_port_stops_the_session_and_keeps_the_recording() {
 #[test]
 fn a_cut_recording_keeps_every_message_of_its_flushed_poses() {
     let (_, _, plan) = setup();
-    let mut t = Transport::new(EmulatedPort::new());
+    let mut t = Transport::new(EmulatedPort::new(), guard());
     let (bytes, _) = record(&plan, &SessionConfig::default(), Some(&mut t));
     let whole = kokone_log::read(&bytes).unwrap();
     let mut last = 0;

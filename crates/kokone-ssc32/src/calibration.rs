@@ -100,6 +100,15 @@ impl Calibration {
         if file.format_version != 1 {
             return bad("format_version", format!("expected 1, found {}", file.format_version));
         }
+        if file.robot != robot.name {
+            return bad(
+                "robot",
+                format!(
+                    "the calibration is for robot {:?}, the robot description is {:?}; use the calibration of this robot",
+                    file.robot, robot.name
+                ),
+            );
+        }
         let mut joints = Vec::with_capacity(file.servos.len());
         for (i, s) in file.servos.iter().enumerate() {
             let name = s.joint.as_str();

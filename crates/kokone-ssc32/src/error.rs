@@ -69,6 +69,18 @@ pub enum Ssc32Error {
         /// The shortest move time the rated speed allows.
         min_time_ms: u32,
     },
+    /// A move on a channel that has no servo in the calibration: nothing is sent.
+    #[error("channel {channel} has no servo in the calibration; nothing was sent")]
+    UncalibratedChannel {
+        /// The channel.
+        channel: u8,
+    },
+    /// Bytes that are not only servo moves and queries, or not whole lines: nothing is sent.
+    #[error("refused to send: {problem}; nothing was sent")]
+    Refused {
+        /// What is wrong.
+        problem: String,
+    },
     /// A move time outside what the protocol can carry.
     #[error("move time {time_ms} ms is outside 0..=65535 ms; split the move")]
     MoveTimeOutOfRange {
@@ -88,6 +100,12 @@ pub enum Ssc32Error {
     /// The serial port does not exist.
     #[error("serial port {path} does not exist; check the cable and the --port path")]
     PortNotFound {
+        /// The path.
+        path: String,
+    },
+    /// The path is not a serial device (a file, /dev/null, …).
+    #[error("{path} is not a serial port (not a terminal device); pass the SSC-32's device, e.g. /dev/ttyUSB0")]
+    NotASerialPort {
         /// The path.
         path: String,
     },

@@ -9,6 +9,7 @@
 //! - [`board`]: the board's behaviour (group moves, speeds, 20 ms frames, queries) as a pure
 //!   state machine over a given time.
 //! - [`emulator`]: that board on a real pseudo-terminal, in real time.
+//! - [`safety`]: the one range and speed rule every byte obeys before it reaches a port.
 //! - [`transport`]: ports (serial, emulated on a virtual clock, mock) and a transport that logs
 //!   every byte sent and received with its time.
 //!
@@ -20,9 +21,11 @@ pub mod emulator;
 pub mod encoder;
 mod error;
 pub mod protocol;
+pub mod safety;
 pub mod transport;
 
 pub use calibration::Calibration;
 pub use encoder::{EncodeOptions, EncodedFrame, SpeedPolicy, encode};
 pub use error::Ssc32Error;
-pub use transport::{EmulatedPort, MockPort, Port, SerialPort, Transport};
+pub use safety::MotionGuard;
+pub use transport::{EmulatedPort, MockPort, Port, PortSpec, SerialPort, Transport, open};

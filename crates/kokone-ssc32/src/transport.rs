@@ -14,7 +14,9 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 
 use crate::board::Board;
+use crate::emulator::PtyEmulator;
 use crate::error::Ssc32Error;
+use crate::safety::MotionGuard;
 
 /// The thesis' serial settings: 115200 baud, 8 data bits, no parity, 1 stop bit.
 pub const BAUD_RATE: u32 = 115_200;
@@ -46,6 +48,126 @@ pub trait Port: Send {
     fn now(&self) -> Duration;
     /// Lets `dt` pass on the port's clock (sleeps on a real port, advances a virtual one).
     fn wait(&mut self, dt: Duration);
+    /// Whether the port's clock is the wall clock (a session on it runs in real time).
+    fn is_real_time(&self) -> bool;
+    /// What an emulated board behind the port has received, for checks; `None` for a real
+    /// board or a mock.
+    fn emulator_received(&self) -> Option<Vec<u8>> {
+        None
+    }
+}
+
+impl<P: Port + ?Sized> Port for Box<P> {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+    fn write_bytes(&mut self, bytes: &[u8]) -> Result<(), Ssc32Error> {
+        (**self).write_bytes(bytes)
+    }
+    fn read_bytes(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, Ssc32Error> {
+        (**self).read_bytes(buf, timeout)
+    }
+    fn now(&self) -> Duration {
+        (**self).now()
+    }
+    fn wait(&mut self, dt: Duration) {
+        (**self).wait(dt);
+    }
+    fn is_real_time(&self) -> bool {
+        (**self).is_real_time()
+    }
+    fn emulator_received(&self) -> Option<Vec<u8>> {
+        (**self).emulator_received()
+    }
+}
+
+/// Where a session's bytes go. Opened by [`open`]; a later port (a simulator) is one more
+/// variant.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum PortSpec {
+    /// The board model in memory on a virtual clock: offline, deterministic (the default).
+    Emulator,
+    /// The emulator on a pseudo-terminal, driven through the serial code, in real time.
+    PtyEmulator {
+        /// Flow control of the serial side.
+        flow_control: FlowControl,
+    },
+    /// A real SSC-32 on a serial device, in real time.
+    Serial {
+        /// The device path.
+        path: String,
+        /// Flow control.
+        flow_control: FlowControl,
+    },
+    /// An in-memory mock that records the bytes and answers `Q` with `.`.
+    Mock,
+}
+
+impl PortSpec {
+    /// How a recording names the port.
+    pub fn describe(&self) -> String {
+        match self {
+            PortSpec::Emulator => "emulator (virtual clock)".into(),
+            PortSpec::PtyEmulator { .. } => "emulator on a pty".into(),
+            PortSpec::Serial { path, .. } => path.clone(),
+            PortSpec::Mock => "mock".into(),
+        }
+    }
+}
+
+/// Opens the port of `spec` behind a transport whose sends `guard` checks.
+pub fn open(spec: &PortSpec, guard: MotionGuard) -> Result<Transport<Box<dyn Port>>, Ssc32Error> {
+    let port: Box<dyn Port> = match spec {
+        PortSpec::Emulator => Box::new(EmulatedPort::new()),
+        PortSpec::Mock => Box::new(MockPort::idle_board()),
+        PortSpec::Serial { path, flow_control } => Box::new(SerialPort::open(path, *flow_control)?),
+        PortSpec::PtyEmulator { flow_control } => Box::new(PtyEmulatorPort::start(*flow_control)?),
+    };
+    Ok(Transport::new(port, guard))
+}
+
+/// The pty emulator and the serial port opened on it: the emulator lives as long as the port.
+#[derive(Debug)]
+pub struct PtyEmulatorPort {
+    // Declared first: closed before the emulator stops.
+    serial: SerialPort,
+    emulator: PtyEmulator,
+    name: String,
+}
+
+impl PtyEmulatorPort {
+    /// Starts an emulator on a pseudo-terminal and opens it as a serial port.
+    pub fn start(flow_control: FlowControl) -> Result<Self, Ssc32Error> {
+        let emulator = PtyEmulator::start()?;
+        let serial = SerialPort::open(emulator.path(), flow_control)?;
+        let name = format!("emulator on {}", emulator.path());
+        Ok(PtyEmulatorPort { serial, emulator, name })
+    }
+}
+
+impl Port for PtyEmulatorPort {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn write_bytes(&mut self, bytes: &[u8]) -> Result<(), Ssc32Error> {
+        self.serial.write_bytes(bytes)
+    }
+    fn read_bytes(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, Ssc32Error> {
+        self.serial.read_bytes(buf, timeout)
+    }
+    fn now(&self) -> Duration {
+        self.serial.now()
+    }
+    fn wait(&mut self, dt: Duration) {
+        self.serial.wait(dt);
+    }
+    fn is_real_time(&self) -> bool {
+        true
+    }
+    fn emulator_received(&self) -> Option<Vec<u8>> {
+        Some(self.emulator.board().received_bytes())
+    }
 }
 
 /// A real serial port (or the emulator's pty), opened with the thesis' settings.
@@ -82,6 +204,10 @@ fn open_error(path: &str, e: serialport::Error) -> Ssc32Error {
         serialport::ErrorKind::Io(io::ErrorKind::NotFound) => Ssc32Error::PortNotFound { path },
         serialport::ErrorKind::Io(io::ErrorKind::PermissionDenied) => Ssc32Error::PermissionDenied { path },
         _ if e.description.contains("busy") || e.description.contains("lock") => Ssc32Error::PortBusy { path },
+        // ENOTTY: a file or device that is not a terminal ("Not a typewriter").
+        _ if e.description.contains("typewriter") || e.description.contains("Inappropriate ioctl") => {
+            Ssc32Error::NotASerialPort { path }
+        }
         _ => Ssc32Error::Io { path, cause: e.description },
     }
 }
@@ -133,6 +259,10 @@ impl Port for SerialPort {
 
     fn wait(&mut self, dt: Duration) {
         std::thread::sleep(dt);
+    }
+
+    fn is_real_time(&self) -> bool {
+        true
     }
 }
 
@@ -196,6 +326,14 @@ impl Port for EmulatedPort {
 
     fn wait(&mut self, dt: Duration) {
         self.now += dt;
+    }
+
+    fn is_real_time(&self) -> bool {
+        false
+    }
+
+    fn emulator_received(&self) -> Option<Vec<u8>> {
+        Some(self.board.received_bytes())
     }
 }
 
@@ -274,6 +412,10 @@ impl Port for MockPort {
     fn wait(&mut self, dt: Duration) {
         self.now += dt;
     }
+
+    fn is_real_time(&self) -> bool {
+        false
+    }
 }
 
 /// Which way bytes went.
@@ -297,19 +439,26 @@ pub struct IoEvent {
     pub bytes: Vec<u8>,
 }
 
-/// Talks to a board through a port and logs every byte with its time.
+/// Talks to a board through a port and logs every byte with its time. Every send goes through
+/// its [`MotionGuard`] first: nothing unsafe reaches the port.
 #[derive(Debug)]
 pub struct Transport<P: Port> {
     port: P,
+    guard: MotionGuard,
     log: Vec<IoEvent>,
     /// How long a query waits for its answer.
     pub timeout: Duration,
 }
 
 impl<P: Port> Transport<P> {
-    /// A transport over `port`, with a 500 ms answer timeout.
-    pub fn new(port: P) -> Self {
-        Transport { port, log: Vec::new(), timeout: Duration::from_millis(500) }
+    /// A transport over `port` whose sends `guard` checks, with a 500 ms answer timeout.
+    pub fn new(port: P, guard: MotionGuard) -> Self {
+        Transport { port, guard, log: Vec::new(), timeout: Duration::from_millis(500) }
+    }
+
+    /// The guard (the last pulse it let through on each channel).
+    pub fn guard(&self) -> &MotionGuard {
+        &self.guard
     }
 
     /// The port.
@@ -332,8 +481,9 @@ impl<P: Port> Transport<P> {
         std::mem::take(&mut self.log)
     }
 
-    /// Writes bytes.
+    /// Writes bytes, if the guard lets them through; otherwise nothing is written.
     pub fn send(&mut self, bytes: &[u8]) -> Result<(), Ssc32Error> {
+        self.guard.check(bytes)?;
         self.port.write_bytes(bytes)?;
         self.log.push(IoEvent { time: self.port.now(), direction: Direction::Tx, bytes: bytes.to_vec() });
         Ok(())

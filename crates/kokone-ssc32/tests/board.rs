@@ -5,7 +5,7 @@ use std::time::Duration;
 use kokone_ssc32::board::{Board, FRAME, VERSION};
 use kokone_ssc32::protocol::Level;
 use kokone_ssc32::transport::Direction;
-use kokone_ssc32::{EmulatedPort, Port, Transport};
+use kokone_ssc32::{EmulatedPort, MotionGuard, Port, Transport};
 
 fn ms(n: u64) -> Duration {
     Duration::from_millis(n)
@@ -98,7 +98,7 @@ fn malformed_lines_are_ignored_and_kept() {
 
 #[test]
 fn transport_on_the_virtual_clock_polls_q_and_reads_qp() {
-    let mut t = Transport::new(EmulatedPort::new());
+    let mut t = Transport::new(EmulatedPort::new(), MotionGuard::board_only());
     t.send(b"#0P1500 #1P1500 #2P1500\r").unwrap();
     t.pause(ms(40));
     t.send(b"#0P1000 #1P2000 #2P1750 T600\r").unwrap();
@@ -121,7 +121,7 @@ fn transport_on_the_virtual_clock_polls_q_and_reads_qp() {
 #[test]
 fn the_virtual_clock_is_deterministic() {
     let run = || {
-        let mut t = Transport::new(EmulatedPort::new());
+        let mut t = Transport::new(EmulatedPort::new(), MotionGuard::board_only());
         t.send(b"#0P1500\r").unwrap();
         t.pause(ms(20));
         t.send(b"#0P2000T300\r").unwrap();

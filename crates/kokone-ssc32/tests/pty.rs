@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use kokone_ssc32::emulator::PtyEmulator;
 use kokone_ssc32::transport::FlowControl;
-use kokone_ssc32::{SerialPort, Ssc32Error, Transport};
+use kokone_ssc32::{MotionGuard, SerialPort, Ssc32Error, Transport};
 
 fn ms(n: u64) -> Duration {
     Duration::from_millis(n)
@@ -12,7 +12,7 @@ fn ms(n: u64) -> Duration {
 
 fn group_move_then_q_then_qp(flow: FlowControl) {
     let emulator = PtyEmulator::start().unwrap();
-    let mut t = Transport::new(SerialPort::open(emulator.path(), flow).unwrap());
+    let mut t = Transport::new(SerialPort::open(emulator.path(), flow).unwrap(), MotionGuard::board_only());
     assert!(t.version().unwrap().starts_with("SSC32-"));
     // Power-up move (jumps), then a timed group move.
     t.send(b"#0P1500 #1P1500 #16P1500\r").unwrap();
@@ -51,7 +51,8 @@ fn a_missing_port_is_a_clear_error() {
 #[test]
 fn a_port_that_vanishes_mid_run_is_a_clear_error() {
     let emulator = PtyEmulator::start().unwrap();
-    let mut t = Transport::new(SerialPort::open(emulator.path(), FlowControl::None).unwrap());
+    let mut t =
+        Transport::new(SerialPort::open(emulator.path(), FlowControl::None).unwrap(), MotionGuard::board_only());
     t.send(b"#0P1500\r").unwrap();
     emulator.stop();
     let err = t.is_moving().unwrap_err();
@@ -62,7 +63,8 @@ fn a_port_that_vanishes_mid_run_is_a_clear_error() {
 fn a_silent_board_times_out() {
     // A pty nobody answers on.
     let emulator = PtyEmulator::start().unwrap();
-    let mut t = Transport::new(SerialPort::open(emulator.path(), FlowControl::None).unwrap());
+    let mut t =
+        Transport::new(SerialPort::open(emulator.path(), FlowControl::None).unwrap(), MotionGuard::board_only());
     t.timeout = ms(50);
     // An unknown line gets no answer: reading one byte times out.
     let err = t.query(b"#0P1500\r", 1, false).unwrap_err();

@@ -44,6 +44,9 @@ struct Solve {
 }
 
 pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
+    if args.runs == 0 {
+        anyhow::bail!("--runs must be at least 1");
+    }
     let positions = positions::thesis_experiment(robot);
     let mut base = GaOptions::default();
     if let Some(n) = args.population {
@@ -124,10 +127,7 @@ pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
             ga_median.as_secs_f64() / cf_median.as_secs_f64()
         );
     }
-    #[allow(clippy::print_stdout, reason = "the command's output")]
-    {
-        print!("{out}");
-    }
+    crate::io::print(&out)?;
     Ok(ExitCode::SUCCESS)
 }
 

@@ -12,37 +12,26 @@ use kokone_model::{Leg, LegJoints, Robot, Side};
 use nalgebra::Isometry3;
 use serde::Serialize;
 
+use crate::io;
 use crate::pose_arg::{JointsDegArg, PoseArg};
 
 /// Loads `--robot FILE` or the built-in Kokone.
 pub fn load_robot(path: Option<&Path>) -> anyhow::Result<Robot> {
     let Some(path) = path else { return Ok(Robot::kokone()) };
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read robot description {}", path.display()))?;
+    let text = io::read_text(path, "robot description")?;
     Robot::from_json_str(&text).with_context(|| format!("{} is not a valid robot description", path.display()))
 }
 
 /// `kokone urdf`: the URDF on stdout or in a file.
-pub fn write_urdf(robot: &Robot, out: Option<&Path>) -> anyhow::Result<ExitCode> {
+pub fn write_urdf(robot: &Robot, out: Option<&Path>, mut files: io::Files) -> anyhow::Result<ExitCode> {
     let text = kokone_model::urdf::urdf(robot);
     match out {
-        Some(path) => std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?,
-        None => {
-            #[allow(clippy::print_stdout, reason = "the binary's output")]
-            {
-                print!("{text}");
-            }
+        Some(path) => {
+            let out = files.output(path, io::Written::AtTheEnd)?;
+            std::fs::write(out.write_path(), text).with_context(|| format!("cannot write {}", path.display()))?;
+            out.commit()?;
         }
-    }
-    Ok(ExitCode::SUCCESS)
-}
-
-/// Prints a value as pretty JSON on stdout.
-pub fn print_json<T: Serialize>(value: &T) -> anyhow::Result<ExitCode> {
-    let text = serde_json::to_string_pretty(value)?;
-    #[allow(clippy::print_stdout, reason = "the binary's output")]
-    {
-        println!("{text}");
+        None => io::print(&text)?,
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -165,7 +154,7 @@ pub fn fk(robot: &Robot, args: &FkArgs) -> anyhow::Result<ExitCode> {
     }
     a_c[3][3] = 1.0;
     let hip_from_foot = leg.hip_from_foot(&q);
-    print_json(&FkOut {
+    io::print_json(&FkOut {
         leg: side,
         joints: joints_json(leg, &q),
         out_of_range: leg
@@ -322,17 +311,17 @@ pub fn ik(robot: &Robot, args: &IkArgs) -> anyhow::Result<ExitCode> {
             let mut observer = |r: &GenerationReport| progress.update(r);
             let result = kokone_ga::solve(leg, &hip_from_foot, 0, &options, &mut observer)?;
             progress.finish();
-            if !result.converged {
-                warn(&format!(
-                    "the GA did not converge: best fitness {:.6} > {} after {} generations and {} restarts; try another --seed or more --max-restarts",
-                    result.fitness, options.target_fitness, result.generations, result.restarts
-                ));
-            }
             (result.joints_rad, None, Some(result))
         }
     };
+    let unconverged = ga.as_ref().filter(|r| !r.converged).map(|r| {
+        format!(
+            "the GA did not converge: best fitness {:.6} > {} after {} generations and {} restarts (printed above); the foot may be out of reach: try `--solver analytic`, another --seed or more --max-restarts",
+            r.fitness, args.ga.options().target_fitness, r.generations, r.restarts
+        )
+    });
     let (position_error_m, orientation_error_rad) = frames::pose_error(&leg.hip_from_foot(&q), &hip_from_foot);
-    print_json(&IkOut {
+    io::print_json(&IkOut {
         leg: side,
         solver: args.solver,
         foot_in_hip: (&hip_from_foot).into(),
@@ -342,22 +331,14 @@ pub fn ik(robot: &Robot, args: &IkArgs) -> anyhow::Result<ExitCode> {
         ga,
         position_error_m,
         orientation_error_rad,
-    })
-}
-
-/// A one-line note on stderr (stdout stays machine-readable).
-pub fn info(message: &str) {
-    #[allow(clippy::print_stderr, reason = "the binary's notes")]
-    {
-        eprintln!("kokone: {message}");
-    }
-}
-
-/// A one-line warning on stderr.
-pub fn warn(message: &str) {
-    #[allow(clippy::print_stderr, reason = "the binary's warnings")]
-    {
-        eprintln!("kokone: warning: {message}");
+    })?;
+    // Like the closed form on an unreachable foot, a failure (exit 1), with the best result shown.
+    match unconverged {
+        Some(message) => {
+            io::error(&message);
+            Ok(ExitCode::FAILURE)
+        }
+        None => Ok(ExitCode::SUCCESS),
     }
 }
 

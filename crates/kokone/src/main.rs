@@ -6,11 +6,15 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
+mod args;
 mod bench_ga;
+mod control;
+mod io;
 mod kinematics;
 mod pose_arg;
+mod recording_cmd;
 mod recording_file;
 mod replay_cmd;
 mod session;
@@ -49,14 +53,14 @@ enum Command {
     Walk(session::WalkArgs),
     /// Run a scripted motion (keyframes of hip and feet), recorded like a walk.
     Run(session::RunArgs),
-    /// Print a recording's channels, message counts, time range and session metadata.
-    Inspect(session::InspectArgs),
+    /// Print a recording's channels, message counts, time range, damage and session metadata.
+    Inspect(recording_cmd::InspectArgs),
     /// Re-send a recording's SSC-32 frames on their schedule, or re-run its stages (--from).
     Replay(replay_cmd::ReplayArgs),
     /// Compare two recordings channel by channel (exit 0 equal, 1 different, 2 error).
-    Diff(replay_cmd::DiffArgs),
-    /// Salvage the complete messages of a truncated recording into a valid file.
-    Recover(replay_cmd::RecoverArgs),
+    Diff(recording_cmd::DiffArgs),
+    /// Salvage the messages of a truncated or damaged recording into a valid file.
+    Recover(recording_cmd::RecoverArgs),
     /// Print the robot description in use (JSON).
     Robot,
     /// Export a recording for another viewer.
@@ -106,54 +110,66 @@ enum BenchCommand {
     Ga(bench_ga::BenchGaArgs),
 }
 
+/// Every command takes negative numbers as values (`--step-length-m -0.02`).
+fn negative_numbers(command: clap::Command) -> clap::Command {
+    command.allow_negative_numbers(true).mut_subcommands(negative_numbers)
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let matches = negative_numbers(Cli::command()).get_matches();
+    let cli = match Cli::from_arg_matches(&matches) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
     // `diff` keeps 1 for "different", so its errors exit 2 (as diff(1) does).
     let error_code = if matches!(cli.command, Command::Diff(_)) { 2 } else { 1 };
     match run(cli) {
         Ok(code) => code,
-        Err(error) => {
-            #[allow(clippy::print_stderr, reason = "the binary reports errors on stderr")]
-            {
-                eprintln!("kokone: error: {error:#}");
-            }
+        // A closed stdout (`kokone … | head`) ends the command quietly.
+        Err(e) if e.downcast_ref::<io::StdoutClosed>().is_some() => ExitCode::SUCCESS,
+        Err(e) => {
+            io::error(&error_line(&e));
             ExitCode::from(error_code)
         }
     }
 }
 
+/// The error and its causes on one line, each cause once (a cause whose text its context
+/// already holds is not repeated).
+fn error_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if !line.contains(&text) {
+            if !line.is_empty() {
+                line += ": ";
+            }
+            line += &text;
+        }
+    }
+    line
+}
+
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let robot = kinematics::load_robot(cli.robot.as_deref())?;
-    match cli.command {
-        Command::Fk(args) => kinematics::fk(&robot, &args),
-        Command::Ik(args) => kinematics::ik(&robot, &args),
-        Command::Robot => kinematics::print_json(robot.description()),
-        Command::Plot { file, out } => replay_cmd::plot(&file, &out),
-        Command::Export(ExportCommand::Rerun { input, output }) => replay_cmd::export_rerun(&input, &output),
-        Command::Urdf { out } => kinematics::write_urdf(&robot, out.as_deref()),
-        Command::Calibration => {
-            kinematics::print_json(ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?.file())
-        }
-        Command::Emulator(args) => ssc32_cmd::emulator(&args),
-        Command::Walk(args) => {
-            let calibration = ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?;
-            session::walk(&robot, &calibration, &args)
-        }
-        Command::Run(args) => {
-            let calibration = ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?;
-            session::run(&robot, &calibration, &args)
-        }
-        Command::Inspect(args) => session::inspect(&args),
-        Command::Replay(args) => {
-            let calibration = ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?;
-            replay_cmd::replay(&robot, &calibration, &args)
-        }
-        Command::Diff(args) => replay_cmd::diff(&args),
-        Command::Recover(args) => replay_cmd::recover(&args),
-        Command::Stand(args) => {
-            let calibration = ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot)?;
-            ssc32_cmd::stand(&robot, &calibration, &args)
-        }
-        Command::Bench(BenchCommand::Ga(args)) => bench_ga::bench_ga(&robot, &args),
+    let files = || io::Files::reading(cli.robot.iter().chain(&cli.calibration).map(PathBuf::as_path));
+    let calibration = || ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot);
+    match &cli.command {
+        Command::Fk(args) => kinematics::fk(&robot, args),
+        Command::Ik(args) => kinematics::ik(&robot, args),
+        Command::Robot => io::print_json(robot.description()),
+        Command::Plot { file, out } => recording_cmd::plot(file, out, files()),
+        Command::Export(ExportCommand::Rerun { input, output }) => recording_cmd::export_rerun(input, output, files()),
+        Command::Urdf { out } => kinematics::write_urdf(&robot, out.as_deref(), files()),
+        Command::Calibration => io::print_json(calibration()?.file()),
+        Command::Emulator(args) => ssc32_cmd::emulator(args),
+        Command::Walk(args) => session::walk(&robot, &calibration()?, args, files()),
+        Command::Run(args) => session::run(&robot, &calibration()?, args, files()),
+        Command::Inspect(args) => recording_cmd::inspect(args),
+        Command::Replay(args) => replay_cmd::replay(&robot, &calibration()?, args, files()),
+        Command::Diff(args) => recording_cmd::diff(args),
+        Command::Recover(args) => recording_cmd::recover(args, files()),
+        Command::Stand(args) => ssc32_cmd::stand(&robot, &calibration()?, args),
+        Command::Bench(BenchCommand::Ga(args)) => bench_ga::bench_ga(&robot, args),
     }
 }

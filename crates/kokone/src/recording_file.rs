@@ -10,6 +10,8 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use anyhow::Context;
 use kokone_log::Recorder;
 
+use crate::io::Output;
+
 /// `<prefix>-<UTC time>.mcap` beside `dir_of` (or in the current folder).
 pub fn stamped_path(dir_of: Option<&Path>, prefix: &str) -> PathBuf {
     let stamp = humantime::format_rfc3339_seconds(SystemTime::now()).to_string().replace(':', "-");
@@ -25,16 +27,16 @@ pub fn derived_path(input: &Path, what: &str) -> PathBuf {
 
 /// Nanoseconds since the Unix epoch: the base time of recordings made in real time.
 pub fn wall_clock_ns() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
 /// Creates the recording `out` with the session metadata: the Kokone version, the command line,
 /// and `extra`.
-pub fn create(out: &Path, extra: BTreeMap<String, String>) -> anyhow::Result<Recorder<BufWriter<File>>> {
-    let file = File::create(out)
-        .with_context(|| format!("cannot create recording {}; choose another --out", out.display()))?;
+pub fn create(out: &Output, extra: BTreeMap<String, String>) -> anyhow::Result<Recorder<BufWriter<File>>> {
+    let file = File::create(out.write_path())
+        .with_context(|| format!("cannot create recording {}; choose another --out", out.path().display()))?;
     let mut metadata = extra;
     metadata.insert("kokone_version".to_string(), env!("CARGO_PKG_VERSION").to_string());
     metadata.insert("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "));
-    Recorder::new(BufWriter::new(file), &metadata).with_context(|| format!("cannot write {}", out.display()))
+    Recorder::new(BufWriter::new(file), &metadata).with_context(|| format!("cannot write {}", out.path().display()))
 }

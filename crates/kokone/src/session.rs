@@ -1,49 +1,23 @@
 //! `kokone walk`, `kokone run` and `kokone inspect`: recorded sessions.
 
 use std::collections::BTreeMap;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
-use kokone_ga::GenerationReport;
 use kokone_gait::{PlannedPose, TargetsFile, WalkParams};
 use kokone_log::Topic;
 use kokone_log::messages::PlanParams;
 use kokone_model::Robot;
-use kokone_pipeline::{Control, GivenIk, PipelineError, SessionConfig, Solver, Summary};
-use kokone_ssc32::emulator::PtyEmulator;
-use kokone_ssc32::transport::FlowControl;
-use kokone_ssc32::{Calibration, EmulatedPort, MockPort, Port as _, SerialPort, SpeedPolicy, Transport};
-use serde::Serialize;
+use kokone_pipeline::{GivenIk, PipelineError, SessionConfig, Solver, Summary};
+use kokone_ssc32::{Calibration, MotionGuard, Port as _, PortSpec, SpeedPolicy};
 
-use crate::kinematics::{GaArgs, SolverArg, print_json, warn};
-use crate::ssc32_cmd::FlowArg;
-
-/// Where a session's commands go.
-#[derive(Debug, Clone, Args)]
-pub struct TargetArgs {
-    /// Serial device of a real SSC-32 (115200 baud, 8N1); the session runs in real time.
-    #[arg(long, value_name = "PATH", conflicts_with_all = ["pty_emulator", "no_port"])]
-    port: Option<String>,
-    /// Run the SSC-32 emulator on a pseudo-terminal in real time and drive it through the
-    /// serial code (instead of the default in-memory emulator on a virtual clock).
-    #[arg(long, conflicts_with = "no_port")]
-    pty_emulator: bool,
-    /// Send nothing: plan, solve and encode only.
-    #[arg(long)]
-    no_port: bool,
-    /// Send to an in-memory mock port that records the bytes and answers `Q` with `.`.
-    #[arg(long, conflicts_with_all = ["port", "pty_emulator", "no_port"])]
-    mock: bool,
-    /// Serial flow control (with --port or --pty-emulator).
-    #[arg(long, value_enum, default_value = "none")]
-    flow_control: FlowArg,
-}
+use crate::args::PortArgs;
+use crate::control::CliControl;
+use crate::io::{self, Files, Written};
+use crate::kinematics::{GaArgs, SolverArg};
+use crate::recording_file;
 
 /// Options every recorded session shares.
 #[derive(Debug, Clone, Args)]
@@ -70,7 +44,7 @@ pub struct SessionArgs {
     #[arg(long, value_name = "FILE")]
     rrd: Option<PathBuf>,
     #[command(flatten)]
-    target: TargetArgs,
+    port: PortArgs,
 }
 
 /// Plans the thesis' static walk, solves, encodes and sends it, recording everything.
@@ -116,7 +90,7 @@ pub struct RunArgs {
     session: SessionArgs,
 }
 
-pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs) -> anyhow::Result<ExitCode> {
+pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files: Files) -> anyhow::Result<ExitCode> {
     let s = &args.session;
     let params = WalkParams {
         step_length_m: args.step_length_m,
@@ -141,12 +115,12 @@ pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs) -> anyhow
         port: String::new(),
         send_unconverged: s.send_unconverged,
     };
-    session(robot, calibration, &plan, plan_params, &s.setup())
+    session(robot, calibration, &plan, plan_params, &s.setup(), files)
 }
 
-pub fn run(robot: &Robot, calibration: &Calibration, args: &RunArgs) -> anyhow::Result<ExitCode> {
-    let text = std::fs::read_to_string(&args.targets)
-        .with_context(|| format!("cannot read targets file {}", args.targets.display()))?;
+pub fn run(robot: &Robot, calibration: &Calibration, args: &RunArgs, files: Files) -> anyhow::Result<ExitCode> {
+    let files = files.and_reading(&args.targets);
+    let text = io::read_text(&args.targets, "targets file")?;
     let file = TargetsFile::from_json_str(&text)
         .with_context(|| format!("{} is not a valid targets file", args.targets.display()))?;
     let min_margin_m = if args.allow_unstable { f64::NEG_INFINITY } else { args.session.min_margin_mm / 1000.0 };
@@ -165,40 +139,7 @@ pub fn run(robot: &Robot, calibration: &Calibration, args: &RunArgs) -> anyhow::
         port: String::new(),
         send_unconverged: args.session.send_unconverged,
     };
-    session(robot, calibration, &plan, plan_params, &args.session.setup())
-}
-
-/// Stops on Ctrl-C; shows the GA's progress.
-struct CliControl {
-    stop: Arc<AtomicBool>,
-    bar: ProgressBar,
-}
-
-impl Control for CliControl {
-    fn should_stop(&mut self) -> bool {
-        self.stop.load(Ordering::SeqCst)
-    }
-
-    fn generation(&mut self, r: &GenerationReport) {
-        if r.generation.is_multiple_of(200) {
-            self.bar.set_message(format!(
-                "GA pose {} {} leg, restart {}, best {:.6}",
-                r.pose_index, r.leg, r.restart, r.best_fitness
-            ));
-        }
-    }
-
-    fn pose_done(&mut self, _pose: &PlannedPose) {
-        self.bar.inc(1);
-    }
-}
-
-/// Where a session's bytes go; the emulator (if any) lives as long as the session.
-pub enum Target {
-    Emulated(Box<Transport<EmulatedPort>>),
-    Mock(Box<Transport<MockPort>>),
-    Serial(Box<Transport<SerialPort>>, Option<Box<PtyEmulator>>),
-    None,
+    session(robot, calibration, &plan, plan_params, &args.session.setup(), files)
 }
 
 /// Everything a recorded session needs besides its plan.
@@ -210,10 +151,24 @@ pub struct Setup<'a> {
     pub send_unconverged: bool,
     pub stretch_time: bool,
     pub out: Option<PathBuf>,
-    pub target: &'a TargetArgs,
+    /// Where the bytes go; `None`: nowhere.
+    pub port: Option<PortSpec>,
     pub progress: bool,
     /// The recorded IK stage, when only the stages after it are re-run.
     pub given: Option<&'a [GivenIk]>,
+}
+
+impl Setup<'_> {
+    /// The pipeline's configuration, for a session whose log times start at `base_time_ns`.
+    pub fn config(&self, base_time_ns: u64) -> SessionConfig {
+        SessionConfig {
+            solver: self.solver,
+            send_unconverged: self.send_unconverged,
+            speed_policy: if self.stretch_time { SpeedPolicy::StretchTime } else { SpeedPolicy::Refuse },
+            base_time_ns,
+            ..SessionConfig::default()
+        }
+    }
 }
 
 impl SessionArgs {
@@ -228,38 +183,22 @@ impl SessionArgs {
             send_unconverged: self.send_unconverged,
             stretch_time: self.stretch_time,
             out: self.out.clone(),
-            target: &self.target,
+            port: self.port.spec(PortSpec::Emulator),
             progress: self.ga.progress,
             given: None,
         }
     }
 }
 
-/// Opens where a session's bytes go.
-pub fn open_target(t: &TargetArgs) -> anyhow::Result<Target> {
-    let flow = FlowControl::from(t.flow_control);
-    Ok(if t.no_port {
-        Target::None
-    } else if t.mock {
-        Target::Mock(Box::new(Transport::new(MockPort::idle_board())))
-    } else if let Some(path) = &t.port {
-        Target::Serial(Box::new(Transport::new(SerialPort::open(path, flow)?)), None)
-    } else if t.pty_emulator {
-        let emulator = PtyEmulator::start().context("cannot start the SSC-32 emulator")?;
-        let port = SerialPort::open(emulator.path(), flow)
-            .with_context(|| format!("cannot open the emulator's pty {}", emulator.path()))?;
-        Target::Serial(Box::new(Transport::new(port)), Some(Box::new(emulator)))
-    } else {
-        Target::Emulated(Box::new(Transport::new(EmulatedPort::new())))
-    })
-}
-
+/// Records a session: checks the outputs, opens the port, writes the header, runs the plan,
+/// finishes the file (also after Ctrl-C, SIGTERM or a port error) and exports it if asked.
 pub fn session(
     robot: &Robot,
     calibration: &Calibration,
     plan: &[PlannedPose],
     mut params: PlanParams,
     s: &Setup<'_>,
+    mut files: Files,
 ) -> anyhow::Result<ExitCode> {
     let solver = s.solver;
     params.solver = solver.name().into();
@@ -267,29 +206,25 @@ pub fn session(
         Solver::Ga(o) => Some(serde_json::to_value(o)?),
         Solver::Analytic => None,
     };
-    let mut target = open_target(s.target)?;
-    params.port = match &target {
-        Target::Emulated(_) => "emulator (virtual clock)".into(),
-        Target::Serial(t, Some(_)) => format!("emulator on {}", t.port().name()),
-        Target::Serial(t, None) => t.port().name().to_string(),
-        Target::Mock(_) => "mock".into(),
-        Target::None => "none".into(),
+    // Outputs first: nothing is opened or sent for a command that would overwrite its input.
+    let out_path = s.out.clone().unwrap_or_else(|| recording_file::stamped_path(None, "kokone"));
+    let out = files.output(&out_path, Written::AsItRuns)?;
+    let rrd = s.rrd.as_deref().map(|p| files.output(p, Written::AtTheEnd)).transpose()?;
+    let mut transport = match &s.port {
+        Some(spec) => Some(kokone_ssc32::open(spec, MotionGuard::new(calibration))?),
+        None => None,
+    };
+    params.port = match (&s.port, &transport) {
+        (Some(spec @ (PortSpec::Emulator | PortSpec::Mock)), _) => spec.describe(),
+        (_, Some(t)) => t.port().name().to_string(),
+        _ => "none".into(),
     };
     // Offline (virtual clock) recordings start at t = 0 so that they are reproducible; real-time
     // ones carry the wall clock.
-    let base_time_ns = match &target {
-        Target::Emulated(_) | Target::Mock(_) | Target::None => 0,
-        Target::Serial(..) => crate::recording_file::wall_clock_ns(),
-    };
-    let config = SessionConfig {
-        solver,
-        send_unconverged: s.send_unconverged,
-        speed_policy: if s.stretch_time { SpeedPolicy::StretchTime } else { SpeedPolicy::Refuse },
-        base_time_ns,
-        ..SessionConfig::default()
-    };
-    let out = s.out.clone().unwrap_or_else(|| crate::recording_file::stamped_path(None, "kokone"));
-    let mut recorder = crate::recording_file::create(
+    let real_time = transport.as_ref().is_some_and(|t| t.port().is_real_time());
+    let base_time_ns = if real_time { recording_file::wall_clock_ns() } else { 0 };
+    let config = s.config(base_time_ns);
+    let mut recorder = recording_file::create(
         &out,
         BTreeMap::from([
             ("robot".to_string(), robot.description().name.clone()),
@@ -303,60 +238,44 @@ pub fn session(
     recorder.attach("robot.urdf", "application/xml", base_time_ns, kokone_model::urdf::urdf(robot).as_bytes())?;
     recorder.flush()?;
 
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = Arc::clone(&stop);
-        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst)).context("cannot install the Ctrl-C handler")?;
-    }
-    let show = s.progress || std::io::stderr().is_terminal();
-    let bar = if show { ProgressBar::new(plan.len() as u64) } else { ProgressBar::hidden() };
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} poses {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    let mut control = CliControl::new(plan.len() as u64, "poses", s.progress, false)?;
+    let result = kokone_pipeline::run(
+        robot,
+        calibration,
+        plan,
+        s.given,
+        &config,
+        &mut recorder,
+        transport.as_mut(),
+        &mut control,
     );
-    let mut control = CliControl { stop, bar };
-    let result = match &mut target {
-        Target::Emulated(t) => {
-            kokone_pipeline::run(robot, calibration, plan, s.given, &config, &mut recorder, Some(t), &mut control)
-        }
-        Target::Serial(t, _) => {
-            kokone_pipeline::run(robot, calibration, plan, s.given, &config, &mut recorder, Some(t), &mut control)
-        }
-        Target::Mock(t) => {
-            kokone_pipeline::run(robot, calibration, plan, s.given, &config, &mut recorder, Some(t), &mut control)
-        }
-        Target::None => kokone_pipeline::run::<_, EmulatedPort>(
-            robot,
-            calibration,
-            plan,
-            s.given,
-            &config,
-            &mut recorder,
-            None,
-            &mut control,
-        ),
-    };
-    control.bar.finish_and_clear();
+    control.finish();
     let counts = recorder.counts().clone();
-    recorder.finish().with_context(|| format!("cannot finish {}", out.display()))?;
-    if let Some(rrd) = &s.rrd {
-        crate::replay_cmd::export_rerun(&out, rrd)?;
+    recorder.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
+    out.commit()?;
+    if let Some(rrd) = rrd {
+        crate::recording_cmd::rerun_file(&out_path, rrd)?;
     }
     match result {
         Ok(summary) => {
-            print_summary(&out, plan, &summary, &counts);
+            print_summary(&out_path, plan, &summary, &counts)?;
             Ok(ExitCode::SUCCESS)
         }
         Err(PipelineError::Interrupted { pose }) => {
-            warn(&format!("interrupted at pose {pose}; {} holds everything recorded before", out.display()));
+            io::warn(&format!("interrupted at pose {pose}; {} holds everything recorded before", out_path.display()));
             Ok(ExitCode::from(130))
         }
         Err(e) => Err(anyhow::Error::new(e)
-            .context(format!("the session stopped; {} holds everything recorded before", out.display()))),
+            .context(format!("the session stopped; {} holds everything recorded before", out_path.display()))),
     }
 }
 
-fn print_summary(out: &Path, plan: &[PlannedPose], summary: &Summary, counts: &BTreeMap<Topic, u64>) {
+fn print_summary(
+    out: &Path,
+    plan: &[PlannedPose],
+    summary: &Summary,
+    counts: &BTreeMap<Topic, u64>,
+) -> anyhow::Result<()> {
     let singles = plan.iter().filter(|p| p.support != kokone_gait::Support::Double).count();
     let mut text = format!(
         "recorded {}\nposes: {} ({} in single support), {:.1} s\nstability margin: min {:.1} mm\n",
@@ -382,105 +301,6 @@ fn print_summary(out: &Path, plan: &[PlannedPose], summary: &Summary, counts: &B
         summary.frames_sent, summary.tx_bytes, summary.rx_bytes
     );
     let total: u64 = counts.values().sum();
-    text += &format!("messages: {total} on {} channels\n", counts.len());
-    #[allow(clippy::print_stdout, reason = "the command's summary")]
-    {
-        print!("{text}");
-    }
-}
-
-/// Prints a recording's channels, message counts, time range and session metadata.
-#[derive(Debug, Args)]
-pub struct InspectArgs {
-    /// The recording.
-    file: PathBuf,
-    /// Print JSON instead of text.
-    #[arg(long)]
-    json: bool,
-}
-
-#[derive(Debug, Serialize)]
-struct InspectOut {
-    file: String,
-    complete: bool,
-    damage: Option<String>,
-    messages: usize,
-    start_ns: Option<u64>,
-    end_ns: Option<u64>,
-    channels: Vec<ChannelOut>,
-    metadata: BTreeMap<String, BTreeMap<String, String>>,
-    attachments: Vec<String>,
-}
-
-#[derive(Debug, Serialize)]
-struct ChannelOut {
-    topic: String,
-    schema: String,
-    encoding: String,
-    messages: usize,
-}
-
-pub fn inspect(args: &InspectArgs) -> anyhow::Result<ExitCode> {
-    let bytes = std::fs::read(&args.file).with_context(|| format!("cannot read {}", args.file.display()))?;
-    let rec =
-        kokone_log::read(&bytes).with_context(|| format!("{} is not a readable recording", args.file.display()))?;
-    let channels = rec
-        .channels
-        .values()
-        .map(|(topic, schema, encoding)| ChannelOut {
-            topic: topic.clone(),
-            schema: schema.clone(),
-            encoding: encoding.clone(),
-            messages: rec.messages.iter().filter(|m| &m.topic == topic).count(),
-        })
-        .collect();
-    let out = InspectOut {
-        file: args.file.display().to_string(),
-        complete: rec.complete,
-        damage: rec.damage.clone(),
-        messages: rec.messages.len(),
-        start_ns: rec.messages.iter().map(|m| m.log_time_ns).min(),
-        end_ns: rec.messages.iter().map(|m| m.log_time_ns).max(),
-        channels,
-        metadata: rec.metadata.clone(),
-        attachments: rec
-            .attachments
-            .iter()
-            .map(|a| format!("{} ({}, {} bytes)", a.name, a.media_type, a.data.len()))
-            .collect(),
-    };
-    if !rec.complete {
-        warn(&format!(
-            "{} is incomplete ({}); the {} complete messages before the damage are shown",
-            args.file.display(),
-            rec.damage.as_deref().unwrap_or("no footer"),
-            rec.messages.len()
-        ));
-    }
-    if args.json {
-        return print_json(&out);
-    }
-    let mut text =
-        format!("{}: {} messages, {}\n", out.file, out.messages, if out.complete { "complete" } else { "INCOMPLETE" });
-    if let (Some(a), Some(b)) = (out.start_ns, out.end_ns) {
-        text += &format!("time: {:.3} s to {:.3} s ({:.3} s)\n", a as f64 / 1e9, b as f64 / 1e9, (b - a) as f64 / 1e9);
-    }
-    text += "channels:\n";
-    for c in &out.channels {
-        text += &format!("  {:<22} {:>7}  {} ({})\n", c.topic, c.messages, c.schema, c.encoding);
-    }
-    for (name, m) in &out.metadata {
-        text += &format!("metadata {name}:\n");
-        for (k, v) in m {
-            text += &format!("  {k}: {v}\n");
-        }
-    }
-    for a in &out.attachments {
-        text += &format!("attachment: {a}\n");
-    }
-    #[allow(clippy::print_stdout, reason = "the command's output")]
-    {
-        print!("{text}");
-    }
-    Ok(ExitCode::SUCCESS)
+    text += &format!("messages: {total} on {} of the {} channels declared\n", counts.len(), Topic::ALL.len());
+    io::print(&text)
 }

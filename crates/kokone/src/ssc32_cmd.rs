@@ -1,19 +1,19 @@
-//! `kokone emulator`, `kokone stand`, `kokone calibration`, and opening ports.
+//! `kokone emulator`, `kokone stand` and loading the calibration.
 
 use std::path::Path;
 use std::process::ExitCode;
-use std::sync::mpsc;
 use std::time::Duration;
 
 use anyhow::Context;
-use clap::{Args, ValueEnum};
-use kokone_model::Robot;
+use clap::Args;
+use kokone_model::{Num, Robot};
 use kokone_ssc32::emulator::PtyEmulator;
 use kokone_ssc32::transport::{Direction, FlowControl};
-use kokone_ssc32::{Calibration, EncodeOptions, SerialPort, SpeedPolicy, Transport, encode};
+use kokone_ssc32::{Calibration, EncodeOptions, MotionGuard, Port as _, PortSpec, SpeedPolicy, encode};
 use serde::Serialize;
 
-use crate::kinematics::print_json;
+use crate::args::PortArgs;
+use crate::io;
 
 /// Loads `--calibration FILE` or the built-in Kokone calibration, checked against the robot.
 pub fn load_calibration(path: Option<&Path>, robot: &Robot) -> anyhow::Result<Calibration> {
@@ -21,64 +21,10 @@ pub fn load_calibration(path: Option<&Path>, robot: &Robot) -> anyhow::Result<Ca
         None => Calibration::kokone(robot.description())
             .context("the built-in Kokone calibration does not fit this robot description; pass --calibration FILE"),
         Some(path) => {
-            let text =
-                std::fs::read_to_string(path).with_context(|| format!("cannot read calibration {}", path.display()))?;
+            let text = io::read_text(path, "calibration")?;
             Calibration::from_json_str(&text, robot.description()).with_context(|| {
                 format!("{} is not a valid calibration for robot {:?}", path.display(), robot.description().name)
             })
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum FlowArg {
-    /// No flow control (what the SSC-32 itself does).
-    None,
-    /// XON/XOFF (the thesis' setting).
-    Software,
-    /// RTS/CTS.
-    Hardware,
-}
-
-impl From<FlowArg> for FlowControl {
-    fn from(f: FlowArg) -> Self {
-        match f {
-            FlowArg::None => FlowControl::None,
-            FlowArg::Software => FlowControl::Software,
-            FlowArg::Hardware => FlowControl::Hardware,
-        }
-    }
-}
-
-/// Where commands go.
-#[derive(Debug, Clone, Args)]
-pub struct PortArgs {
-    /// Serial device of a real SSC-32 (115200 baud, 8N1). Default: the built-in emulator on a
-    /// pseudo-terminal, driven through the same serial code.
-    #[arg(long, value_name = "PATH")]
-    pub port: Option<String>,
-    /// Serial flow control.
-    #[arg(long, value_enum, default_value = "none")]
-    pub flow_control: FlowArg,
-}
-
-/// An open port, and the emulator behind it when there is no `--port`.
-pub struct OpenPort {
-    pub transport: Transport<SerialPort>,
-    pub emulator: Option<PtyEmulator>,
-}
-
-impl PortArgs {
-    pub fn open(&self) -> anyhow::Result<OpenPort> {
-        let flow = FlowControl::from(self.flow_control);
-        match &self.port {
-            Some(path) => Ok(OpenPort { transport: Transport::new(SerialPort::open(path, flow)?), emulator: None }),
-            None => {
-                let emulator = PtyEmulator::start().context("cannot start the built-in SSC-32 emulator")?;
-                let port = SerialPort::open(emulator.path(), flow)
-                    .with_context(|| format!("cannot open the emulator's pty {}", emulator.path()))?;
-                Ok(OpenPort { transport: Transport::new(port), emulator: Some(emulator) })
-            }
         }
     }
 }
@@ -104,22 +50,15 @@ struct EmulatorSummary {
 }
 
 pub fn emulator(args: &EmulatorArgs) -> anyhow::Result<ExitCode> {
+    let limit = match args.duration_s {
+        // Anything longer than a year is "until stopped".
+        Some(s) if s.is_finite() && s >= 0.0 => Duration::try_from_secs_f64(s).ok(),
+        Some(s) => anyhow::bail!("--duration-s {} must be a non-negative number of seconds", Num(s)),
+        None => None,
+    };
     let emulator = PtyEmulator::start().context("cannot start the SSC-32 emulator")?;
-    let (tx, rx) = mpsc::channel();
-    ctrlc::set_handler(move || {
-        let _ = tx.send(());
-    })
-    .context("cannot install the Ctrl-C handler")?;
-    crate::kinematics::info(&format!("SSC-32 emulator on {} (115200 baud, 8N1); Ctrl-C stops it", emulator.path()));
-    match args.duration_s {
-        Some(s) if s.is_finite() && s >= 0.0 => {
-            let _ = rx.recv_timeout(Duration::from_secs_f64(s));
-        }
-        Some(s) => anyhow::bail!("--duration-s {s} must be a non-negative number of seconds"),
-        None => {
-            let _ = rx.recv();
-        }
-    }
+    io::info(&format!("SSC-32 emulator on {} (115200 baud, 8N1); Ctrl-C stops it", emulator.path()));
+    crate::control::wait_for_stop(limit)?;
     let summary = {
         let board = emulator.board();
         EmulatorSummary {
@@ -131,13 +70,14 @@ pub fn emulator(args: &EmulatorArgs) -> anyhow::Result<ExitCode> {
         }
     };
     emulator.stop();
-    print_json(&summary)
+    io::print_json(&summary)
 }
 
 /// Sends the neutral standing pose (all servos) through the safe encoder and checks it arrived.
 ///
 /// Encodes every joint at its neutral angle, sends one group move, polls `Q` until the board
-/// reports the move done, reads every channel back with `QP` and compares.
+/// reports the move done, reads every channel back with `QP` and compares. Default port: the
+/// built-in emulator on a pseudo-terminal, through the real serial code.
 #[derive(Debug, Args)]
 pub struct StandArgs {
     #[command(flatten)]
@@ -171,11 +111,17 @@ struct StandServo {
 }
 
 pub fn stand(robot: &Robot, calibration: &Calibration, args: &StandArgs) -> anyhow::Result<ExitCode> {
+    if !(args.time_s.is_finite() && args.time_s > 0.0) {
+        anyhow::bail!("--time-s {} must be a positive number of seconds", Num(args.time_s));
+    }
     let frame: Vec<(&str, f64)> = robot.description().all_joints().map(|j| (j.name.as_str(), j.neutral_rad)).collect();
     let options = EncodeOptions { speed_policy: SpeedPolicy::Refuse, ..EncodeOptions::timed(args.time_s) };
     let encoded = encode(calibration, &frame, &[], &options).context("the standing pose cannot be encoded")?;
-    let mut open = args.port.open()?;
-    let t = &mut open.transport;
+    let spec = args
+        .port
+        .spec(PortSpec::PtyEmulator { flow_control: FlowControl::None })
+        .context("--no-port: stand has nothing to do without a port")?;
+    let mut t = kokone_ssc32::open(&spec, MotionGuard::new(calibration))?;
     let version = t.version()?;
     t.send(&encoded.bytes)?;
     t.wait_until_idle(Duration::from_millis(20), Duration::from_secs_f64(args.time_s + 5.0))?;
@@ -196,16 +142,19 @@ pub fn stand(robot: &Robot, calibration: &Calibration, args: &StandArgs) -> anyh
     let all_match = servos.iter().all(|s| s.sent_us / 10 * 10 == s.read_back_us);
     let count = |d: Direction| t.log().iter().filter(|e| e.direction == d).map(|e| e.bytes.len()).sum();
     let out = StandOut {
-        port: args.port.port.clone().unwrap_or_else(|| "built-in emulator".into()),
+        port: match spec {
+            PortSpec::Serial { path, .. } => path,
+            _ => "built-in emulator".into(),
+        },
         version,
         command: String::from_utf8_lossy(&encoded.bytes).trim_end().to_string(),
         bytes: encoded.bytes.len(),
         all_match,
         tx_bytes: count(Direction::Tx),
         rx_bytes: count(Direction::Rx),
-        emulator_received_bytes: open.emulator.as_ref().map(|e| e.board().received_bytes().len()),
+        emulator_received_bytes: t.port().emulator_received().map(|b| b.len()),
         servos,
     };
-    print_json(&out)?;
+    io::print_json(&out)?;
     Ok(if all_match { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }

@@ -1,0 +1,151 @@
+//! Random corruption of every golden recording: flipped bytes and truncations, read, diffed and
+//! recovered. Nothing panics, and every chunk the damage did not touch keeps its messages —
+//! which chunks hold which messages is read with the `mcap` crate's own summary reader, not
+//! with Kokone's.
+
+use std::io::Cursor;
+use std::path::PathBuf;
+
+use kokone_log::Recording;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const CASES_PER_FILE: usize = 500;
+
+fn goldens() -> Vec<(String, Vec<u8>)> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../recordings");
+    let mut out: Vec<(String, Vec<u8>)> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
+        .collect();
+    out.sort();
+    assert!(out.len() >= 4, "the golden recordings are there");
+    out
+}
+
+/// Each chunk's byte range and the sequence numbers of its messages, by the `mcap` crate.
+fn chunks(bytes: &[u8]) -> Vec<(std::ops::Range<usize>, Vec<u32>)> {
+    let summary = mcap::Summary::read(bytes).unwrap().unwrap();
+    summary
+        .chunk_indexes
+        .iter()
+        .map(|ci| {
+            let start = ci.chunk_start_offset as usize;
+            let range = start..start + ci.chunk_length as usize;
+            let sequences = summary.stream_chunk(bytes, ci).unwrap().map(|m| m.unwrap().sequence).collect();
+            (range, sequences)
+        })
+        .collect()
+}
+
+fn sequences(rec: &Recording) -> Vec<u32> {
+    rec.messages.iter().map(|m| m.sequence).collect()
+}
+
+#[test]
+fn flipped_bytes_cost_at_most_the_chunk_they_are_in() {
+    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    for (name, bytes) in goldens() {
+        let whole = kokone_log::read(&bytes).unwrap();
+        assert!(whole.is_sound(), "{name}");
+        let chunks = chunks(&bytes);
+        let all = sequences(&whole);
+        assert_eq!(all.len(), chunks.iter().map(|c| c.1.len()).sum::<usize>(), "{name}: every message is in a chunk");
+        for case in 0..CASES_PER_FILE {
+            let mut bad = bytes.clone();
+            let at = rng.random_range(0..bad.len());
+            bad[at] ^= 1 << rng.random_range(0..8);
+            let rec = match kokone_log::read(&bad) {
+                Ok(rec) => rec,
+                Err(e) => {
+                    assert!(at < mcap::MAGIC.len(), "{name} case {case}: flip at {at} refused: {e}");
+                    continue;
+                }
+            };
+            // The messages kept are originals, in order, and include every message of every chunk
+            // the flipped byte is not in.
+            let kept = sequences(&rec);
+            let hit: Vec<u32> = chunks.iter().filter(|c| c.0.contains(&at)).flat_map(|c| c.1.clone()).collect();
+            for s in &all {
+                if !hit.contains(s) {
+                    assert!(kept.contains(s), "{name} case {case}: flip at {at} lost message {s} of an intact chunk");
+                }
+            }
+            assert!(kept.windows(2).all(|w| w[0] < w[1]), "{name} case {case}: order");
+            for m in &rec.messages {
+                let original = &whole.messages[m.sequence as usize];
+                assert!(
+                    m == original,
+                    "{name} case {case}: flip at {at}: message {} ({}) changed",
+                    m.sequence,
+                    m.topic
+                );
+            }
+            let lost = all.len() - kept.len();
+            if lost > 0 {
+                assert!(!rec.damage.is_empty(), "{name} case {case}: {lost} lost without a word");
+                assert_eq!(rec.messages_lost(), Some(lost as u64), "{name} case {case}: flip at {at}: lost count");
+            }
+            // diff and recover take the damaged file too.
+            let report = kokone_log::diff::diff(&whole, &rec, 1e-9);
+            if lost > 0 {
+                assert!(!report.equal(), "{name} case {case}: diff sees the lost messages");
+            }
+            let (out, recovered) = kokone_log::recover::recover(&rec, Cursor::new(Vec::new())).unwrap();
+            assert_eq!(recovered.messages, kept.len());
+            let again = kokone_log::read(out.get_ref()).unwrap();
+            assert!(again.is_sound(), "{name} case {case}: the recovered file is sound");
+            assert_eq!(sequences(&again), kept);
+        }
+    }
+}
+
+#[test]
+fn a_truncated_file_keeps_every_chunk_before_the_cut() {
+    let mut rng = ChaCha8Rng::seed_from_u64(16);
+    for (name, bytes) in goldens() {
+        let chunks = chunks(&bytes);
+        for case in 0..CASES_PER_FILE {
+            let cut = rng.random_range(0..bytes.len());
+            let rec = match kokone_log::read(&bytes[..cut]) {
+                Ok(rec) => rec,
+                Err(_) => {
+                    assert!(cut < mcap::MAGIC.len(), "{name}: cut at {cut} refused");
+                    continue;
+                }
+            };
+            let kept = sequences(&rec);
+            for (range, seqs) in &chunks {
+                if range.end <= cut {
+                    assert!(seqs.iter().all(|s| kept.contains(s)), "{name} case {case}: cut at {cut}");
+                }
+            }
+            assert_eq!(rec.complete, cut == bytes.len(), "{name}: a cut file is not complete");
+        }
+    }
+}
+
+#[test]
+fn a_chunk_that_claims_a_huge_size_is_damage_not_an_allocation() {
+    let (_, bytes) = goldens().remove(0);
+    let chunks = chunks(&bytes);
+    let (range, seqs) = &chunks[chunks.len() / 2];
+    // A chunk record: opcode, length (8), message_start_time, message_end_time, uncompressed_size.
+    let size_at = range.start + 1 + 8 + 8 + 8;
+    let mut bad = bytes.clone();
+    bad[size_at..size_at + 8].copy_from_slice(&(1u64 << 50).to_le_bytes());
+    let rec = kokone_log::read(&bad).unwrap();
+    assert_eq!(rec.damage.len(), 1, "{:?}", rec.damage);
+    assert!(rec.damage[0].what.contains("claims"), "{}", rec.damage[0].what);
+    assert_eq!(rec.messages_lost(), Some(seqs.len() as u64));
+    // A record length beyond the file: the chunk's header tells its true length, its CRC
+    // vouches for its contents, and it is kept (the damage is still reported).
+    let mut bad = bytes.clone();
+    bad[range.start + 1..range.start + 9].copy_from_slice(&u64::MAX.to_le_bytes());
+    let rec = kokone_log::read(&bad).unwrap();
+    assert_eq!(rec.messages_lost(), Some(0), "{:?}", rec.damage);
+    assert_eq!(rec.damage.len(), 1);
+    assert!(!rec.is_sound());
+}

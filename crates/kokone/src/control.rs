@@ -1,0 +1,127 @@
+//! The binary's one handler of Ctrl-C and SIGTERM, and the controls of running sessions: a
+//! progress bar for walks, the keyboard (space pauses, q stops) for replays.
+
+use std::io::IsTerminal;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::time::Duration;
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use kokone_ga::GenerationReport;
+use kokone_gait::PlannedPose;
+use kokone_pipeline::Control;
+
+use crate::io;
+
+static STOP: OnceLock<Arc<AtomicBool>> = OnceLock::new();
+
+/// The flag that Ctrl-C (SIGINT) and SIGTERM raise; the handler is installed on first use.
+pub fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
+    if let Some(flag) = STOP.get() {
+        return Ok(Arc::clone(flag));
+    }
+    let flag = Arc::new(AtomicBool::new(false));
+    let raised = Arc::clone(&flag);
+    ctrlc::set_handler(move || raised.store(true, Ordering::SeqCst))
+        .context("cannot install the Ctrl-C/SIGTERM handler")?;
+    Ok(Arc::clone(STOP.get_or_init(|| flag)))
+}
+
+/// Waits until Ctrl-C or SIGTERM, or `limit` has passed.
+pub fn wait_for_stop(limit: Option<Duration>) -> anyhow::Result<()> {
+    let stop = stop_flag()?;
+    let started = std::time::Instant::now();
+    while !stop.load(Ordering::SeqCst) && limit.is_none_or(|l| started.elapsed() < l) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(())
+}
+
+/// A session's control: stops on Ctrl-C/SIGTERM (and, for replays with a terminal on stdin,
+/// on q; space pauses); shows progress on a terminal or when asked.
+pub struct CliControl {
+    stop: Arc<AtomicBool>,
+    bar: ProgressBar,
+    keys: bool,
+    paused: bool,
+}
+
+impl CliControl {
+    /// A control with a progress bar over `total` poses or frames.
+    pub fn new(total: u64, unit: &str, progress: bool, keyboard: bool) -> anyhow::Result<CliControl> {
+        let stop = stop_flag()?;
+        let show = progress || std::io::stderr().is_terminal();
+        let bar = if show { ProgressBar::new(total) } else { ProgressBar::hidden() };
+        bar.set_style(
+            ProgressStyle::with_template(&format!("{{bar:30}} {{pos}}/{{len}} {unit} {{msg}}"))
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        let keys = keyboard && std::io::stdin().is_terminal() && crossterm::terminal::enable_raw_mode().is_ok();
+        if keys {
+            io::info("space pauses and resumes, q stops");
+        }
+        Ok(CliControl { stop, bar, keys, paused: false })
+    }
+
+    fn poll_keys(&mut self) {
+        use crossterm::event::{Event, KeyCode, KeyEventKind, KeyModifiers, poll, read};
+        while self.keys && poll(Duration::ZERO).unwrap_or(false) {
+            if let Ok(Event::Key(k)) = read()
+                && k.kind == KeyEventKind::Press
+            {
+                match k.code {
+                    KeyCode::Char(' ') => self.paused = !self.paused,
+                    KeyCode::Char('q') | KeyCode::Esc => self.stop.store(true, Ordering::SeqCst),
+                    KeyCode::Char('c') if k.modifiers.contains(KeyModifiers::CONTROL) => {
+                        self.stop.store(true, Ordering::SeqCst)
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    /// Clears the progress bar.
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+impl Drop for CliControl {
+    fn drop(&mut self) {
+        self.bar.finish_and_clear();
+        if self.keys {
+            let _ = crossterm::terminal::disable_raw_mode();
+        }
+    }
+}
+
+impl Control for CliControl {
+    fn should_stop(&mut self) -> bool {
+        self.poll_keys();
+        self.stop.load(Ordering::SeqCst)
+    }
+
+    fn paused(&mut self) -> bool {
+        self.poll_keys();
+        self.paused
+    }
+
+    fn generation(&mut self, r: &GenerationReport) {
+        if r.generation.is_multiple_of(200) {
+            self.bar.set_message(format!(
+                "GA pose {} {} leg, restart {}, best {:.6}",
+                r.pose_index, r.leg, r.restart, r.best_fitness
+            ));
+        }
+    }
+
+    fn pose_done(&mut self, _pose: &PlannedPose) {
+        self.bar.inc(1);
+    }
+
+    fn frame_sent(&mut self) {
+        self.bar.inc(1);
+    }
+}

@@ -1,0 +1,269 @@
+//! The binary's one place for stdout, stderr and files: what it prints, what it reads (bounded,
+//! regular files only) and how it writes outputs (never onto an input; replaced only through
+//! a temporary file renamed into place).
+
+use std::fs::File;
+use std::io::{ErrorKind, Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context;
+use kokone_log::Recording;
+use serde::Serialize;
+
+/// The error of a write to a closed stdout: the binary exits quietly (as `ripgrep` does).
+#[derive(Debug)]
+pub struct StdoutClosed;
+
+impl std::fmt::Display for StdoutClosed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("stdout was closed")
+    }
+}
+
+impl std::error::Error for StdoutClosed {}
+
+/// Prints `text` on stdout as it is. A closed pipe is [`StdoutClosed`]; a full disk an error.
+pub fn print(text: &str) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == ErrorKind::BrokenPipe => Err(StdoutClosed.into()),
+        Err(e) => Err(anyhow::Error::new(e).context("cannot write to stdout")),
+    }
+}
+
+/// Prints lines as they come (buffered): output of any length in bounded memory.
+pub fn print_lines(lines: impl Iterator<Item = String>) -> anyhow::Result<()> {
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    let result = lines.into_iter().try_for_each(|line| writeln!(out, "{line}")).and_then(|()| out.flush());
+    match result {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == ErrorKind::BrokenPipe => Err(StdoutClosed.into()),
+        Err(e) => Err(anyhow::Error::new(e).context("cannot write to stdout")),
+    }
+}
+
+/// Prints a value as pretty JSON and a newline: a command's whole output.
+pub fn print_json<T: Serialize>(value: &T) -> anyhow::Result<ExitCode> {
+    print(&(serde_json::to_string_pretty(value)? + "\n"))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn note(text: &str) {
+    // A closed stderr loses the note, nothing else.
+    let _ = writeln!(std::io::stderr().lock(), "kokone: {text}");
+}
+
+/// A note on stderr.
+pub fn info(message: &str) {
+    note(message);
+}
+
+/// A warning on stderr.
+pub fn warn(message: &str) {
+    note(&format!("warning: {message}"));
+}
+
+/// An error on stderr (the last words of a failing command).
+pub fn error(message: &str) {
+    note(&format!("error: {message}"));
+}
+
+/// What a file is; how large one may plausibly be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputKind {
+    /// A JSON document: robot description, calibration, targets file.
+    Json(&'static str),
+    /// An MCAP recording.
+    Recording,
+}
+
+impl InputKind {
+    fn max_bytes(self) -> u64 {
+        match self {
+            InputKind::Json(_) => 16 << 20,
+            InputKind::Recording => 4 << 30,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            InputKind::Json(what) => what,
+            InputKind::Recording => "recording",
+        }
+    }
+}
+
+/// Reads an input file: a regular file no larger than its kind allows.
+pub fn read_input(path: &Path, kind: InputKind) -> anyhow::Result<Vec<u8>> {
+    let what = kind.name();
+    // "cannot read calibration c.json", "cannot read walk.mcap".
+    let cannot = || match kind {
+        InputKind::Json(what) => format!("cannot read {what} {}", path.display()),
+        InputKind::Recording => format!("cannot read {}", path.display()),
+    };
+    let meta = std::fs::metadata(path).with_context(cannot)?;
+    if !meta.is_file() {
+        anyhow::bail!("{what} {} is not a regular file; pass a file", path.display());
+    }
+    let limit = kind.max_bytes();
+    if meta.len() > limit {
+        anyhow::bail!(
+            "{what} {} is {} bytes, more than the {} bytes a {what} may be; is it the right file?",
+            path.display(),
+            meta.len(),
+            limit
+        );
+    }
+    let file = File::open(path).with_context(cannot)?;
+    let mut bytes = Vec::new();
+    // The file may grow while it is read: never more than the limit.
+    file.take(limit + 1).read_to_end(&mut bytes).with_context(cannot)?;
+    if bytes.len() as u64 > limit {
+        anyhow::bail!("{what} {} grew past {limit} bytes while it was read", path.display());
+    }
+    Ok(bytes)
+}
+
+/// Reads a JSON input as text (UTF-8, a leading byte-order mark dropped).
+pub fn read_text(path: &Path, what: &'static str) -> anyhow::Result<String> {
+    let bytes = read_input(path, InputKind::Json(what))?;
+    let text = String::from_utf8(bytes).map_err(|e| {
+        anyhow::anyhow!("{what} {} is not UTF-8 text (byte {})", path.display(), e.utf8_error().valid_up_to())
+    })?;
+    Ok(text.strip_prefix('\u{feff}').map(str::to_string).unwrap_or(text))
+}
+
+/// Reads a recording; warns when it is damaged or unfinished (every reader of a file does).
+pub fn read_recording(path: &Path) -> anyhow::Result<Recording> {
+    let bytes = read_input(path, InputKind::Recording)?;
+    let rec = kokone_log::read(&bytes).with_context(|| format!("{} is not a readable recording", path.display()))?;
+    if let Some(problem) = rec.problem() {
+        warn(&format!(
+            "{} is damaged or incomplete: {problem}; its {} readable messages are used (`kokone recover` makes a clean copy)",
+            path.display(),
+            rec.messages.len()
+        ));
+    }
+    Ok(rec)
+}
+
+/// The path that names the same file as `p` whether or not it exists yet.
+fn identity(p: &Path) -> PathBuf {
+    if let Ok(c) = p.canonicalize() {
+        return c;
+    }
+    let absolute = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    match (absolute.parent(), absolute.file_name()) {
+        (Some(dir), Some(name)) => dir.canonicalize().map_or(absolute.clone(), |d| d.join(name)),
+        _ => absolute,
+    }
+}
+
+/// When an output is written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Written {
+    /// While the command runs (a recording): a new file is written in place, so that a crash
+    /// keeps every message flushed before it; an existing one is replaced through a
+    /// temporary file beside it when the recording is finished.
+    AsItRuns,
+    /// When the command is done (an export, a recovery, a picture): always through a
+    /// temporary file beside it, renamed into place; a failure leaves nothing.
+    AtTheEnd,
+}
+
+/// An output file, checked against the command's inputs and other outputs.
+#[derive(Debug)]
+pub struct Output {
+    path: PathBuf,
+    temp: Option<tempfile::TempPath>,
+}
+
+/// Every file a command reads and writes, to refuse an output that would overwrite one.
+#[derive(Debug, Default)]
+pub struct Files {
+    inputs: Vec<PathBuf>,
+    outputs: Vec<PathBuf>,
+}
+
+impl Files {
+    /// The files read: the global `--robot` and `--calibration` and the command's own.
+    pub fn reading<'a>(inputs: impl IntoIterator<Item = &'a Path>) -> Files {
+        Files { inputs: inputs.into_iter().map(Path::to_path_buf).collect(), outputs: Vec::new() }
+    }
+
+    /// Adds an input.
+    pub fn and_reading(mut self, input: &Path) -> Files {
+        self.inputs.push(input.to_path_buf());
+        self
+    }
+
+    /// Prepares `path` as an output: refused if it is one of the inputs, another output of the
+    /// command, or an existing file that is not a regular file.
+    pub fn output(&mut self, path: &Path, written: Written) -> anyhow::Result<Output> {
+        let me = identity(path);
+        for input in &self.inputs {
+            let same = same_file::is_same_file(path, input).unwrap_or(false) || identity(input) == me;
+            if same {
+                anyhow::bail!(
+                    "the output {} is also an input of this command; choose another output file",
+                    path.display()
+                );
+            }
+        }
+        if self.outputs.contains(&me) {
+            anyhow::bail!("{} is given as two outputs of this command; choose two different files", path.display());
+        }
+        let exists = match std::fs::symlink_metadata(path) {
+            Ok(m) if m.is_file() => true,
+            Ok(_) => anyhow::bail!("the output {} exists and is not a regular file; choose a file", path.display()),
+            Err(_) => false,
+        };
+        self.outputs.push(me);
+        let temp = if exists || written == Written::AtTheEnd {
+            let dir = match path.parent() {
+                Some(d) if !d.as_os_str().is_empty() => d,
+                _ => Path::new("."),
+            };
+            let name = path.file_name().map_or("output".into(), |n| n.to_string_lossy().into_owned());
+            let temp = tempfile::Builder::new()
+                .prefix(&format!(".{name}."))
+                .suffix(".partial")
+                .tempfile_in(dir)
+                .with_context(|| format!("cannot create a file in {}; choose another output", dir.display()))?;
+            Some(temp.into_temp_path())
+        } else {
+            None
+        };
+        Ok(Output { path: path.to_path_buf(), temp })
+    }
+}
+
+impl Output {
+    /// Where the command writes (the output itself, or the temporary file beside it).
+    pub fn write_path(&self) -> &Path {
+        self.temp.as_deref().unwrap_or(&self.path)
+    }
+
+    /// The output's own path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Creates the file to write.
+    pub fn create(&self) -> anyhow::Result<File> {
+        File::create(self.write_path())
+            .with_context(|| format!("cannot create {}; choose another output", self.path.display()))
+    }
+
+    /// Puts the written file in place (renames the temporary file over the output).
+    pub fn commit(self) -> anyhow::Result<()> {
+        if let Some(temp) = self.temp {
+            temp.persist(&self.path).map_err(|e| {
+                anyhow::anyhow!("cannot put {} in place: {}; the old file is unchanged", self.path.display(), e.error)
+            })?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,39 @@
+//! Helpers shared by the end-to-end tests of the binary.
+#![allow(dead_code, reason = "each test file uses the helpers it needs")]
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+/// Runs the release binary with `args`.
+pub fn kokone(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_kokone")).args(args).output().expect("run kokone")
+}
+
+/// A golden recording's path.
+pub fn golden(name: &str) -> String {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../recordings").join(name).to_string_lossy().into_owned()
+}
+
+/// A fresh scratch folder for one test.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("kokone-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch folder");
+    dir
+}
+
+/// stdout of a command that must succeed.
+pub fn ok(args: &[&str]) -> String {
+    let out = kokone(args);
+    assert!(out.status.success(), "kokone {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// A command that must fail with `needle` in its one-line error, without a panic.
+pub fn refused(args: &[&str], needle: &str) {
+    let out = kokone(args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "kokone {args:?} must fail");
+    assert!(stderr.contains(needle), "stderr {stderr:?} should contain {needle:?}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
