@@ -415,7 +415,7 @@ pub fn plan_from(rec: &Recording) -> Result<Vec<PlannedPose>, ReplayError> {
 pub fn ik_from(rec: &Recording, poses: usize) -> Result<Vec<GivenIk>, ReplayError> {
     let mut generations: Vec<Vec<Vec<u8>>> = vec![Vec::new(); poses];
     for m in rec.on(Topic::GaGeneration) {
-        let pose = m.json()?["pose_index"].as_u64().unwrap_or(u64::MAX) as usize;
+        let pose = m.json()?["pose_index"].as_u64().and_then(|p| usize::try_from(p).ok()).unwrap_or(usize::MAX);
         if let Some(g) = generations.get_mut(pose) {
             g.push(m.data.clone());
         }
@@ -435,7 +435,7 @@ pub fn ik_from(rec: &Recording, poses: usize) -> Result<Vec<GivenIk>, ReplayErro
         .map(|(i, ([r, l], generations))| match (r, l) {
             (Some(r), Some(l)) => Ok(GivenIk { generations, solutions: [r, l] }),
             _ => Err(ReplayError::Inconsistent {
-                pose_index: i as u32,
+                pose_index: u32::try_from(i).unwrap_or(u32::MAX),
                 problem: "a leg's /ik/solution is missing".into(),
             }),
         })
