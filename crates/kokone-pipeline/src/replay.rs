@@ -10,55 +10,16 @@
 use std::io::{Seek, Write};
 use std::time::Duration;
 
-use kokone_gait::{PlannedPose, Stability, Support};
+use kokone_ga::GaOptions;
+use kokone_gait::{PlannedPose, Stability, Support, TargetsFile, WalkParams};
 use kokone_log::foxglove::LogLevel;
-use kokone_log::messages::{IkSolution, PlanTarget, ReplayFrame, Ssc32Command};
-use kokone_log::{LogError, Recorder, Recording, Topic};
+use kokone_log::messages::{IkSolution, PlanParams, PlanTarget, ReplayFrame, Ssc32Command};
+use kokone_log::{Recorder, Recording, Topic};
 use kokone_model::{Robot, Side};
 use kokone_ssc32::{Calibration, MotionGuard, Port, Transport};
 use serde::Serialize;
 
-use crate::{Control, GivenIk, PipelineError, log_line};
-
-/// Why a recording cannot be replayed.
-#[derive(Debug, thiserror::Error)]
-pub enum ReplayError {
-    /// The recording lacks a channel the replay needs.
-    #[error("the recording has no {topic} messages: {why}")]
-    Missing {
-        /// The channel.
-        topic: &'static str,
-        /// What it is needed for.
-        why: &'static str,
-    },
-    /// A message could not be decoded.
-    #[error(transparent)]
-    Log(#[from] LogError),
-    /// The recording was made with another robot description or calibration.
-    #[error(
-        "the recording was made with another {what} than the current one; replay it with the same --robot/--calibration, or pass --force"
-    )]
-    Foreign {
-        /// `robot description` or `calibration`.
-        what: &'static str,
-    },
-    /// A frame is not a safe move for the current calibration: nothing is sent.
-    #[error("frame of pose {pose_index}: {problem}; nothing was sent")]
-    UnsafeFrame {
-        /// The frame's pose.
-        pose_index: u32,
-        /// What is wrong.
-        problem: String,
-    },
-    /// A recorded value is inconsistent.
-    #[error("pose {pose_index}: {problem}")]
-    Inconsistent {
-        /// The pose.
-        pose_index: u32,
-        /// What is wrong.
-        problem: String,
-    },
-}
+use crate::{Control, GivenIk, PipelineError, Solver, log_line};
 
 /// One frame to re-send.
 #[derive(Debug, Clone, PartialEq)]
@@ -72,7 +33,7 @@ pub struct Frame {
 }
 
 /// The recording's frames, from `/ssc32/command`.
-pub fn frames(rec: &Recording) -> Result<Vec<Frame>, ReplayError> {
+pub fn frames(rec: &Recording) -> Result<Vec<Frame>, PipelineError> {
     let mut out = Vec::new();
     let mut first = None;
     for m in rec.on(Topic::Ssc32Command) {
@@ -85,18 +46,18 @@ pub fn frames(rec: &Recording) -> Result<Vec<Frame>, ReplayError> {
         });
     }
     if out.is_empty() {
-        return Err(ReplayError::Missing { topic: "/ssc32/command", why: "they are the frames to replay" });
+        return Err(PipelineError::Missing { topic: "/ssc32/command", why: "they are the frames to replay" });
     }
     Ok(out)
 }
 
 /// Refuses a recording made with another robot description or calibration, or one that does
 /// not say which it was made with (a file cut before its header).
-pub fn check_setup(rec: &Recording, robot: &Robot, calibration: &Calibration) -> Result<(), ReplayError> {
-    let same = |topic: Topic, current: serde_json::Value| -> Result<bool, ReplayError> {
+pub fn check_setup(rec: &Recording, robot: &Robot, calibration: &Calibration) -> Result<(), PipelineError> {
+    let same = |topic: Topic, current: serde_json::Value| -> Result<bool, PipelineError> {
         match rec.on(topic).next() {
             Some(m) => Ok(m.json()? == current),
-            None => Err(ReplayError::Missing {
+            None => Err(PipelineError::Missing {
                 topic: topic.name(),
                 why: "they say which robot and calibration the frames are for (is the file cut short?)",
             }),
@@ -104,10 +65,10 @@ pub fn check_setup(rec: &Recording, robot: &Robot, calibration: &Calibration) ->
     };
     let to_value = |v: serde_json::Result<serde_json::Value>| v.unwrap_or(serde_json::Value::Null);
     if !same(Topic::RobotDescription, to_value(serde_json::to_value(robot.description())))? {
-        return Err(ReplayError::Foreign { what: "robot description" });
+        return Err(PipelineError::Foreign { what: "robot description" });
     }
     if !same(Topic::Calibration, to_value(serde_json::to_value(calibration.file())))? {
-        return Err(ReplayError::Foreign { what: "calibration" });
+        return Err(PipelineError::Foreign { what: "calibration" });
     }
     Ok(())
 }
@@ -200,11 +161,11 @@ impl<'a> Schedule<'a> {
     /// Runs every frame, in the order it would be sent, through the guard of the current
     /// calibration (ranges, limits and speeds): a replay sends nothing unless all pass. Two
     /// passes cover every transition of any number of loops (each pass repeats the first).
-    pub fn check(&self, calibration: &Calibration) -> Result<(), ReplayError> {
+    pub fn check(&self, calibration: &Calibration) -> Result<(), PipelineError> {
         let mut guard = MotionGuard::new(calibration);
         let passes = self.options.loops.min(2);
         for f in (0..passes).flat_map(|_| self.chosen.iter()) {
-            guard.check(f.command.ascii.as_bytes()).map_err(|e| ReplayError::UnsafeFrame {
+            guard.check(f.command.ascii.as_bytes()).map_err(|e| PipelineError::UnsafeFrame {
                 pose_index: f.pose_index,
                 problem: e.to_string().trim_end_matches("; nothing was sent").to_string(),
             })?;
@@ -372,11 +333,11 @@ fn send_all<W: Write + Seek, P: Port>(
 }
 
 /// The plan as recorded on `/plan/targets` (to re-run the stages after it).
-pub fn plan_from(rec: &Recording) -> Result<Vec<PlannedPose>, ReplayError> {
+pub fn plan_from(rec: &Recording) -> Result<Vec<PlannedPose>, PipelineError> {
     let mut plan = Vec::new();
     for m in rec.on(Topic::PlanTargets) {
         let t: PlanTarget = m.decode()?;
-        let bad = |problem: &str| ReplayError::Inconsistent { pose_index: t.pose_index, problem: problem.into() };
+        let bad = |problem: &str| PipelineError::Inconsistent { pose_index: t.pose_index, problem: problem.into() };
         let support = match t.support.as_str() {
             "double" => Support::Double,
             "left" => Support::Left,
@@ -406,13 +367,13 @@ pub fn plan_from(rec: &Recording) -> Result<Vec<PlannedPose>, ReplayError> {
         });
     }
     if plan.is_empty() {
-        return Err(ReplayError::Missing { topic: "/plan/targets", why: "they are the plan to solve" });
+        return Err(PipelineError::Missing { topic: "/plan/targets", why: "they are the plan to solve" });
     }
     Ok(plan)
 }
 
 /// The IK stage as recorded (`/ik/ga/generation`, `/ik/solution`), per pose.
-pub fn ik_from(rec: &Recording, poses: usize) -> Result<Vec<GivenIk>, ReplayError> {
+pub fn ik_from(rec: &Recording, poses: usize) -> Result<Vec<GivenIk>, PipelineError> {
     let mut generations: Vec<Vec<Vec<u8>>> = vec![Vec::new(); poses];
     for m in rec.on(Topic::GaGeneration) {
         let pose = m.json()?["pose_index"].as_u64().and_then(|p| usize::try_from(p).ok()).unwrap_or(usize::MAX);
@@ -434,10 +395,112 @@ pub fn ik_from(rec: &Recording, poses: usize) -> Result<Vec<GivenIk>, ReplayErro
         .enumerate()
         .map(|(i, ([r, l], generations))| match (r, l) {
             (Some(r), Some(l)) => Ok(GivenIk { generations, solutions: [r, l] }),
-            _ => Err(ReplayError::Inconsistent {
+            _ => Err(PipelineError::Inconsistent {
                 pose_index: u32::try_from(i).unwrap_or(u32::MAX),
                 problem: "a leg's /ik/solution is missing".into(),
             }),
         })
         .collect()
+}
+
+/// Which recorded stage a re-run starts from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// Re-plan from `/plan/params`.
+    Plan,
+    /// Solve `/plan/targets` again.
+    Ik,
+    /// Encode `/ik/solution` again.
+    Encode,
+}
+
+/// The solver of a re-run: the recording's, with what the user changed on top.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SolverChoice {
+    /// `Some(true)`: the closed form; `Some(false)`: the GA; `None`: the recording's.
+    pub analytic: Option<bool>,
+    /// Another GA seed.
+    pub seed: Option<u64>,
+    /// Another GA population.
+    pub population: Option<usize>,
+}
+
+/// What a re-run from a recorded stage needs: the plan, the recorded IK stage when it is not
+/// run again, the solver and the plan parameters to record.
+#[derive(Debug, Clone)]
+pub struct Rerun {
+    /// The plan parameters (as recorded; the session sets solver and port).
+    pub params: PlanParams,
+    /// The plan: re-planned, or as recorded.
+    pub plan: Vec<PlannedPose>,
+    /// The recorded IK stage (re-runs from `encode`).
+    pub given: Option<Vec<GivenIk>>,
+    /// The solver.
+    pub solver: Solver,
+    /// The GA seed of the re-run (0 for the closed form unless given).
+    pub seed: u64,
+}
+
+/// Reads a recording back into the inputs of a re-run from `stage`.
+pub fn rerun_from(robot: &Robot, rec: &Recording, stage: Stage, choice: SolverChoice) -> Result<Rerun, PipelineError> {
+    let replan = |problem: String| PipelineError::Replan { problem };
+    let params_msg = rec
+        .on(Topic::PlanParams)
+        .next()
+        .ok_or(PipelineError::Missing { topic: "/plan/params", why: "they are the parameters of the run to repeat" })?;
+    let params: PlanParams = params_msg.decode()?;
+    let recorded_ga: Option<GaOptions> = params
+        .ga
+        .clone()
+        .map(serde_json::from_value)
+        .transpose()
+        .map_err(|e| replan(format!("/plan/params has unreadable GA options: {e}")))?;
+    let analytic = choice.analytic.unwrap_or(params.solver == "analytic");
+    let solver = if analytic {
+        Solver::Analytic
+    } else {
+        let mut o = recorded_ga.unwrap_or_default();
+        o.seed = choice.seed.unwrap_or(o.seed);
+        o.population_size = choice.population.unwrap_or(o.population_size);
+        o.validate().map_err(|error| PipelineError::Ga { pose: 0, error })?;
+        Solver::Ga(o)
+    };
+    let seed = if let Solver::Ga(o) = &solver { o.seed } else { choice.seed.unwrap_or(0) };
+    let plan = match stage {
+        Stage::Plan => match params.source.as_str() {
+            "walk" => {
+                let walk: WalkParams = params
+                    .walk
+                    .clone()
+                    .map(serde_json::from_value)
+                    .transpose()
+                    .map_err(|e| replan(format!("/plan/params has unreadable walk parameters: {e}")))?
+                    .ok_or_else(|| replan("/plan/params has no walk parameters".into()))?;
+                kokone_gait::plan_walk(robot, &walk)
+                    .map_err(|e| replan(format!("the recorded walk cannot be planned again: {e}")))?
+            }
+            "targets" => {
+                let file: TargetsFile = params
+                    .targets
+                    .clone()
+                    .map(serde_json::from_value)
+                    .transpose()
+                    .map_err(|e| replan(format!("/plan/params has an unreadable targets file: {e}")))?
+                    .ok_or_else(|| replan("/plan/params has no targets file".into()))?;
+                kokone_gait::plan_keyframes(robot, &file, params.min_margin_m)
+                    .map_err(|e| replan(format!("the recorded keyframes cannot be planned again: {e}")))?
+            }
+            other => {
+                return Err(replan(format!(
+                    "/plan/params has source {other:?}: only \"walk\" and \"targets\" can be planned again"
+                )));
+            }
+        },
+        Stage::Ik | Stage::Encode => plan_from(rec)?,
+    };
+    let given = match stage {
+        Stage::Encode => Some(ik_from(rec, plan.len())?),
+        _ => None,
+    };
+    Ok(Rerun { params, plan, given, solver, seed })
 }

@@ -6,8 +6,9 @@ use std::io::Cursor;
 use kokone_gait::{WalkParams, plan_walk};
 use kokone_log::{Recorder, Recording, Topic};
 use kokone_model::Robot;
-use kokone_pipeline::replay::{self, ReplayError, ReplayOptions, Schedule};
-use kokone_pipeline::{NoControl, SessionConfig, record_header, run};
+use kokone_pipeline::PipelineError;
+use kokone_pipeline::replay::{self, ReplayOptions, Schedule};
+use kokone_pipeline::{Header, NoControl, Session, SessionConfig};
 use kokone_ssc32::calibration::CalibrationFile;
 use kokone_ssc32::emulator::PtyEmulator;
 use kokone_ssc32::transport::FlowControl;
@@ -30,12 +31,13 @@ fn walk_recording() -> Recording {
         port: "emulator".into(),
         send_unconverged: false,
     };
-    let mut recorder = Recorder::new(Cursor::new(Vec::new()), &BTreeMap::new()).unwrap();
-    record_header(&mut recorder, &robot, &calibration, &params, 0).unwrap();
-    let mut t = Transport::new(EmulatedPort::new(), MotionGuard::new(&calibration));
-    run(&robot, &calibration, &plan, None, &SessionConfig::default(), &mut recorder, Some(&mut t), &mut NoControl)
-        .unwrap();
-    kokone_log::read(&recorder.finish().unwrap().into_inner()).unwrap()
+    let t = Transport::new(EmulatedPort::new(), MotionGuard::new(&calibration));
+    let header = Header::Session(&params);
+    let out = Cursor::new(Vec::new());
+    let config = SessionConfig::default();
+    let mut session = Session::start(&robot, &calibration, config, header, out, &BTreeMap::new(), Some(t)).unwrap();
+    session.run(&plan, None, &mut NoControl).unwrap();
+    kokone_log::read(&session.finish().unwrap().0.into_inner()).unwrap()
 }
 
 #[test]
@@ -100,10 +102,10 @@ fn frames_outside_the_current_limits_and_foreign_setups_are_refused() {
     let knee = file.servos.iter_mut().find(|s| s.joint == "right_knee_pitch").unwrap();
     knee.max_pulse_width_us = 1400;
     let narrow = Calibration::new(file, robot.description()).unwrap();
-    assert!(matches!(replay::check_setup(&rec, &robot, &narrow), Err(ReplayError::Foreign { what: "calibration" })));
+    assert!(matches!(replay::check_setup(&rec, &robot, &narrow), Err(PipelineError::Foreign { what: "calibration" })));
     let frames = replay::frames(&rec).unwrap();
     match Schedule::new(&frames, &ReplayOptions::default()).check(&narrow) {
-        Err(ReplayError::UnsafeFrame { pose_index: 0, problem }) => {
+        Err(PipelineError::UnsafeFrame { pose_index: 0, problem }) => {
             assert!(
                 problem.contains("right_knee_pitch (channel 3) would get 1481 µs, outside its limits [1000, 1400]"),
                 "{problem}"

@@ -6,9 +6,9 @@ use std::io::Cursor;
 use kokone_ga::GaOptions;
 use kokone_gait::{PlannedPose, WalkParams, plan_walk};
 use kokone_log::messages::{IkSolution, PlanTarget, Ssc32Command};
-use kokone_log::{Recorder, Recording, Topic};
+use kokone_log::{Recording, Topic};
 use kokone_model::{Robot, Side};
-use kokone_pipeline::{NoControl, PipelineError, SessionConfig, Solver, record_header, run};
+use kokone_pipeline::{Header, NoControl, PipelineError, Session, SessionConfig, Solver};
 use kokone_ssc32::{Calibration, EmulatedPort, MockPort, MotionGuard, Port, Ssc32Error, Transport};
 
 fn guard() -> MotionGuard {
@@ -39,18 +39,32 @@ fn params(plan: &[PlannedPose], solver: &Solver) -> kokone_log::messages::PlanPa
     }
 }
 
-/// Records a session into memory; returns the file and the session's result.
-fn record<P: Port>(
+/// Records a session into memory through `transport` (handed back after the session);
+/// returns the file and the session's result.
+fn record<P: Port + Default>(
     plan: &[PlannedPose],
     config: &SessionConfig,
     transport: Option<&mut Transport<P>>,
 ) -> (Vec<u8>, Result<kokone_pipeline::Summary, PipelineError>) {
     let (robot, calibration, _) = setup();
-    let mut recorder =
-        Recorder::new(Cursor::new(Vec::new()), &BTreeMap::from([("test".to_string(), "1".to_string())])).unwrap();
-    record_header(&mut recorder, &robot, &calibration, &params(plan, &config.solver), 0).unwrap();
-    let result = run(&robot, &calibration, plan, None, config, &mut recorder, transport, &mut NoControl);
-    (recorder.finish().unwrap().into_inner(), result)
+    let params = params(plan, &config.solver);
+    let metadata = BTreeMap::from([("test".to_string(), "1".to_string())]);
+    let (slot, taken) = match transport {
+        Some(t) => {
+            let taken = std::mem::replace(t, Transport::new(P::default(), guard()));
+            (Some(t), Some(taken))
+        }
+        None => (None, None),
+    };
+    let header = Header::Session(&params);
+    let out = Cursor::new(Vec::new());
+    let mut session = Session::start(&robot, &calibration, config.clone(), header, out, &metadata, taken).unwrap();
+    let result = session.run(plan, None, &mut NoControl);
+    let (out, back) = session.finish().unwrap();
+    if let (Some(slot), Some(back)) = (slot, back) {
+        *slot = back;
+    }
+    (out.into_inner(), result)
 }
 
 fn walk_recording(solver: Solver) -> (Recording, EmulatedPort) {

@@ -81,11 +81,6 @@ impl CliControl {
             }
         }
     }
-
-    /// Clears the progress bar.
-    pub fn finish(&self) {
-        self.bar.finish_and_clear();
-    }
 }
 
 impl Drop for CliControl {

@@ -251,10 +251,10 @@ impl Output {
         &self.path
     }
 
-    /// Creates the file to write.
-    pub fn create(&self) -> anyhow::Result<File> {
+    /// Creates the file to write, a `what` (for messages: "recording").
+    pub fn create(&self, what: &str) -> anyhow::Result<File> {
         File::create(self.write_path())
-            .with_context(|| format!("cannot create {}; choose another output", self.path.display()))
+            .with_context(|| format!("cannot create {what} {}; choose another output", self.path.display()))
     }
 
     /// Puts the written file in place (renames the temporary file over the output).

@@ -11,6 +11,7 @@ use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 mod args;
 mod bench_ga;
 mod control;
+mod export;
 mod io;
 mod kinematics;
 mod pose_arg;

@@ -9,7 +9,7 @@ use clap::Args;
 use kokone_log::Recording;
 use serde::Serialize;
 
-use crate::io::{self, Files, Output, Written};
+use crate::io::{self, Files, Written};
 
 /// Prints a recording's channels, message counts, time range and session metadata.
 #[derive(Debug, Args)]
@@ -195,7 +195,7 @@ pub fn recover(args: &RecoverArgs, files: Files) -> anyhow::Result<ExitCode> {
             rec.problem().map_or(String::new(), |p| format!(" ({p})"))
         );
     }
-    let file = std::io::BufWriter::new(out.create()?);
+    let file = std::io::BufWriter::new(out.create("recording")?);
     let (written, report) = kokone_log::recover::recover(&rec, file)?;
     written
         .into_inner()
@@ -254,20 +254,6 @@ pub fn plot(file: &Path, out_dir: &Path, files: Files) -> anyhow::Result<ExitCod
 pub fn export_rerun(input: &Path, output: &Path, files: Files) -> anyhow::Result<ExitCode> {
     let mut files = files.and_reading(input);
     let out = files.output(output, Written::AtTheEnd)?;
-    rerun_file(input, out)?;
+    crate::export::rerun_file(input, out)?;
     Ok(ExitCode::SUCCESS)
-}
-
-/// Exports the recording `input` into the prepared output `out`, and says so.
-pub fn rerun_file(input: &Path, out: Output) -> anyhow::Result<()> {
-    let rec = io::read_recording(input)?;
-    if rec.messages.is_empty() {
-        anyhow::bail!("{} holds no complete message: nothing to export", input.display());
-    }
-    let report = kokone_rerun::export(&rec, out.write_path())
-        .with_context(|| format!("cannot export {} to {}", input.display(), out.path().display()))?;
-    let path = out.path().display().to_string();
-    out.commit()?;
-    let total: usize = report.messages.values().sum();
-    io::print(&format!("exported {total} messages of {} into {path}\n", input.display()))
 }

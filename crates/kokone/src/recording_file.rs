@@ -1,16 +1,9 @@
-//! Creating recording files: their default names, the metadata every one carries, and the
-//! wall-clock base time of real-time sessions. Shared by `walk`/`run` and `replay`.
+//! Recording files: their default names, the metadata every one carries, and the wall-clock
+//! base time of real-time sessions. Shared by `walk`/`run` and `replay`.
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
-
-use anyhow::Context;
-use kokone_log::Recorder;
-
-use crate::io::Output;
 
 /// `<prefix>-<UTC time>.mcap` beside `dir_of` (or in the current folder).
 pub fn stamped_path(dir_of: Option<&Path>, prefix: &str) -> PathBuf {
@@ -30,13 +23,10 @@ pub fn wall_clock_ns() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
-/// Creates the recording `out` with the session metadata: the Kokone version, the command line,
-/// and `extra`.
-pub fn create(out: &Output, extra: BTreeMap<String, String>) -> anyhow::Result<Recorder<BufWriter<File>>> {
-    let file = File::create(out.write_path())
-        .with_context(|| format!("cannot create recording {}; choose another --out", out.path().display()))?;
+/// The metadata every recording carries: the Kokone version, the command line, and `extra`.
+pub fn metadata(extra: BTreeMap<String, String>) -> BTreeMap<String, String> {
     let mut metadata = extra;
     metadata.insert("kokone_version".to_string(), env!("CARGO_PKG_VERSION").to_string());
     metadata.insert("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "));
-    Recorder::new(BufWriter::new(file), &metadata).with_context(|| format!("cannot write {}", out.path().display()))
+    metadata
 }

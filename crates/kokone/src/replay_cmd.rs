@@ -7,13 +7,11 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use kokone_ga::GaOptions;
-use kokone_gait::{TargetsFile, WalkParams};
 use kokone_log::messages::{PlanParams, Ssc32Command};
 use kokone_log::{Recording, Topic};
 use kokone_model::Robot;
-use kokone_pipeline::replay::{self, ReplayOptions, Schedule, Scheduled};
-use kokone_pipeline::{NoControl, PipelineError, Solver};
+use kokone_pipeline::replay::{self, ReplayOptions, Schedule, Scheduled, SolverChoice, Stage};
+use kokone_pipeline::{Header, NoControl, PipelineError, Session, SessionConfig};
 use kokone_ssc32::{Calibration, MotionGuard, Port as _, PortSpec};
 
 use crate::args::PortArgs;
@@ -112,7 +110,7 @@ pub fn replay(robot: &Robot, calibration: &Calibration, args: &ReplayArgs, files
     let damaged = rec.problem();
     let code = match args.from {
         Some(stage) => rerun_stages(robot, calibration, &rec, stage, args, files)?,
-        None => resend(calibration, &rec, args, files)?,
+        None => resend(robot, calibration, &rec, args, files)?,
     };
     if let Some(problem) = damaged {
         anyhow::bail!(
@@ -127,7 +125,13 @@ fn frame_line(s: &Scheduled<'_>) -> String {
     format!("{:10.4} s  loop {}  pose {:3}  {}", s.due_s, s.pass, s.frame.pose_index, s.frame.command.ascii.trim_end())
 }
 
-fn resend(calibration: &Calibration, rec: &Recording, args: &ReplayArgs, mut files: Files) -> anyhow::Result<ExitCode> {
+fn resend(
+    robot: &Robot,
+    calibration: &Calibration,
+    rec: &Recording,
+    args: &ReplayArgs,
+    mut files: Files,
+) -> anyhow::Result<ExitCode> {
     let frames = replay::frames(rec)?;
     let options = ReplayOptions {
         rate: args.rate,
@@ -151,19 +155,18 @@ fn resend(calibration: &Calibration, rec: &Recording, args: &ReplayArgs, mut fil
         .context("--no-port sends nothing and replay has nothing else to do: use --dry-run to see the frames")?;
     let out_path = args.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, "replay"));
     let out = files.output(&out_path, Written::AsItRuns)?;
-    let mut transport = kokone_ssc32::open(&spec, MotionGuard::new(calibration))?;
+    let transport = kokone_ssc32::open(&spec, MotionGuard::new(calibration))?;
     let base = if transport.port().is_real_time() { recording_file::wall_clock_ns() } else { 0 };
-    let mut recorder =
-        recording_file::create(&out, BTreeMap::from([("replay_of".to_string(), args.file.display().to_string())]))?;
-    for topic in [Topic::RobotDescription, Topic::Calibration, Topic::PlanParams] {
-        if let Some(m) = rec.on(topic).next() {
-            recorder.write_raw(topic, base, &m.data)?;
-        }
-    }
+    let metadata =
+        recording_file::metadata(BTreeMap::from([("replay_of".to_string(), args.file.display().to_string())]));
+    let config = SessionConfig { base_time_ns: base, ..SessionConfig::default() };
+    let file = std::io::BufWriter::new(out.create("recording")?);
+    let mut session = Session::start(robot, calibration, config, Header::Replay(rec), file, &metadata, Some(transport))
+        .with_context(|| format!("cannot write {}", out_path.display()))?;
     let mut control = CliControl::new(schedule.len(), "frames", args.progress, true)?;
-    let result = replay::replay(&schedule, &mut transport, &mut recorder, base, &mut control);
+    let result = session.replay(&schedule, &mut control);
     drop(control);
-    recorder.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
+    session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
     out.commit()?;
     match result {
         Ok(j) => {
@@ -198,67 +201,33 @@ fn rerun_stages(
     args: &ReplayArgs,
     files: Files,
 ) -> anyhow::Result<ExitCode> {
-    let params_msg =
-        rec.on(Topic::PlanParams).next().context("the recording has no /plan/params: it cannot be re-run")?;
-    let params: PlanParams = params_msg.decode()?;
-    // The solver: the recording's, with the flags on top.
-    let recorded_ga: Option<GaOptions> =
-        params.ga.clone().map(serde_json::from_value).transpose().context("/plan/params has unreadable GA options")?;
-    let solver_arg =
-        args.solver.unwrap_or(if params.solver == "analytic" { SolverArg::Analytic } else { SolverArg::Ga });
-    let solver = match solver_arg {
-        SolverArg::Analytic => Solver::Analytic,
-        SolverArg::Ga => {
-            let mut o = recorded_ga.unwrap_or_default();
-            if let Some(s) = args.seed {
-                o.seed = s;
-            }
-            if let Some(n) = args.population {
-                o.population_size = n;
-            }
-            o.validate()?;
-            Solver::Ga(o)
-        }
+    let stage = match stage {
+        StageArg::Plan => Stage::Plan,
+        StageArg::Ik => Stage::Ik,
+        StageArg::Encode => Stage::Encode,
     };
-    let seed = if let Solver::Ga(o) = &solver { o.seed } else { args.seed.unwrap_or(0) };
-    let plan = match stage {
-        StageArg::Plan => match params.source.as_str() {
-            "walk" => {
-                let walk: WalkParams =
-                    serde_json::from_value(params.walk.clone().context("/plan/params has no walk parameters")?)?;
-                kokone_gait::plan_walk(robot, &walk).context("the recorded walk cannot be planned again")?
-            }
-            "targets" => {
-                let file: TargetsFile =
-                    serde_json::from_value(params.targets.clone().context("/plan/params has no targets file")?)?;
-                kokone_gait::plan_keyframes(robot, &file, params.min_margin_m)
-                    .context("the recorded keyframes cannot be planned again")?
-            }
-            other => {
-                anyhow::bail!("/plan/params has source {other:?}: only \"walk\" and \"targets\" can be re-planned")
-            }
-        },
-        StageArg::Ik | StageArg::Encode => replay::plan_from(rec)?,
+    let choice = SolverChoice {
+        analytic: args.solver.map(|s| s == SolverArg::Analytic),
+        seed: args.seed,
+        population: args.population,
     };
-    let given = match stage {
-        StageArg::Encode => Some(replay::ik_from(rec, plan.len())?),
-        _ => None,
-    };
+    let rerun = replay::rerun_from(robot, rec, stage, choice)
+        .with_context(|| format!("{} cannot be re-run", args.file.display()))?;
     let setup = Setup {
-        solver,
+        solver: rerun.solver,
         rrd: None,
-        seed,
+        seed: rerun.seed,
         send_unconverged: args.send_unconverged,
         stretch_time: args.stretch_time,
         out: Some(args.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, "rerun"))),
         port: if args.dry_run { None } else { args.port.spec(PortSpec::Emulator) },
         progress: args.progress,
-        given: given.as_deref(),
+        given: rerun.given.as_deref(),
     };
     if args.dry_run {
-        return dry_rerun(robot, calibration, &plan, params, &setup);
+        return dry_rerun(robot, calibration, &rerun.plan, &rerun.params, &setup);
     }
-    session::session(robot, calibration, &plan, params, &setup, files)
+    session::session(robot, calibration, &rerun.plan, rerun.params.clone(), &setup, files)
 }
 
 /// A dry re-run: the stages run into memory, with no port; their frames are printed.
@@ -266,23 +235,21 @@ fn dry_rerun(
     robot: &Robot,
     calibration: &Calibration,
     plan: &[kokone_gait::PlannedPose],
-    params: PlanParams,
+    params: &PlanParams,
     setup: &Setup<'_>,
 ) -> anyhow::Result<ExitCode> {
-    let mut recorder = kokone_log::Recorder::new(Cursor::new(Vec::new()), &BTreeMap::new())?;
-    kokone_pipeline::record_header(&mut recorder, robot, calibration, &params, 0)?;
-    let config = setup.config(0);
-    let result = kokone_pipeline::run::<_, kokone_ssc32::EmulatedPort>(
+    let mut session = Session::<_, Box<dyn kokone_ssc32::Port>>::start(
         robot,
         calibration,
-        plan,
-        setup.given,
-        &config,
-        &mut recorder,
+        setup.config(0),
+        Header::Session(params),
+        Cursor::new(Vec::new()),
+        &BTreeMap::new(),
         None,
-        &mut NoControl,
-    );
-    let rec = kokone_log::read(recorder.finish()?.get_ref())?;
+    )?;
+    let result = session.run(plan, setup.given, &mut NoControl);
+    let (out, _) = session.finish()?;
+    let rec = kokone_log::read(out.get_ref())?;
     let mut lines = Vec::new();
     let mut start_s = 0.0;
     for (m, pose) in rec.on(Topic::Ssc32Command).zip(plan) {

@@ -10,7 +10,7 @@ use kokone_gait::{PlannedPose, TargetsFile, WalkParams};
 use kokone_log::Topic;
 use kokone_log::messages::PlanParams;
 use kokone_model::Robot;
-use kokone_pipeline::{GivenIk, PipelineError, SessionConfig, Solver, Summary};
+use kokone_pipeline::{GivenIk, Header, PipelineError, Session, SessionConfig, Solver, Summary};
 use kokone_ssc32::{Calibration, MotionGuard, Port as _, PortSpec, SpeedPolicy};
 
 use crate::args::PortArgs;
@@ -210,7 +210,7 @@ pub fn session(
     let out_path = s.out.clone().unwrap_or_else(|| recording_file::stamped_path(None, "kokone"));
     let out = files.output(&out_path, Written::AsItRuns)?;
     let rrd = s.rrd.as_deref().map(|p| files.output(p, Written::AtTheEnd)).transpose()?;
-    let mut transport = match &s.port {
+    let transport = match &s.port {
         Some(spec) => Some(kokone_ssc32::open(spec, MotionGuard::new(calibration))?),
         None => None,
     };
@@ -224,37 +224,24 @@ pub fn session(
     let real_time = transport.as_ref().is_some_and(|t| t.port().is_real_time());
     let base_time_ns = if real_time { recording_file::wall_clock_ns() } else { 0 };
     let config = s.config(base_time_ns);
-    let mut recorder = recording_file::create(
-        &out,
-        BTreeMap::from([
-            ("robot".to_string(), robot.description().name.clone()),
-            ("solver".to_string(), params.solver.clone()),
-            ("seed".to_string(), s.seed.to_string()),
-            ("port".to_string(), params.port.clone()),
-            ("parameters".to_string(), serde_json::to_string(&params)?),
-        ]),
-    )?;
-    kokone_pipeline::record_header(&mut recorder, robot, calibration, &params, base_time_ns)?;
-    recorder.attach("robot.urdf", "application/xml", base_time_ns, kokone_model::urdf::urdf(robot).as_bytes())?;
-    recorder.flush()?;
-
+    let metadata = recording_file::metadata(BTreeMap::from([
+        ("robot".to_string(), robot.description().name.clone()),
+        ("solver".to_string(), params.solver.clone()),
+        ("seed".to_string(), s.seed.to_string()),
+        ("port".to_string(), params.port.clone()),
+        ("parameters".to_string(), serde_json::to_string(&params)?),
+    ]));
+    let file = std::io::BufWriter::new(out.create("recording")?);
+    let mut session = Session::start(robot, calibration, config, Header::Session(&params), file, &metadata, transport)
+        .with_context(|| format!("cannot write {}", out_path.display()))?;
     let mut control = CliControl::new(plan.len() as u64, "poses", s.progress, false)?;
-    let result = kokone_pipeline::run(
-        robot,
-        calibration,
-        plan,
-        s.given,
-        &config,
-        &mut recorder,
-        transport.as_mut(),
-        &mut control,
-    );
-    control.finish();
-    let counts = recorder.counts().clone();
-    recorder.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
+    let result = session.run(plan, s.given, &mut control);
+    drop(control);
+    let counts = session.counts().clone();
+    session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
     out.commit()?;
     if let Some(rrd) = rrd {
-        crate::recording_cmd::rerun_file(&out_path, rrd)?;
+        crate::export::rerun_file(&out_path, rrd)?;
     }
     match result {
         Ok(summary) => {

@@ -1,0 +1,178 @@
+//! How a session looks in Foxglove and in the plan's own channel: `/plan/targets` and the
+//! Foxglove-schema `/joint_states`, `/tf` and `/scene` of a pose. Pure: messages from a pose.
+
+use std::collections::BTreeMap;
+
+use kokone_gait::PlannedPose;
+use kokone_log::foxglove::{
+    self, Color, FrameTransform, FrameTransforms, JointState, JointStates, LinePrimitive, SceneEntity, SceneUpdate,
+    SizedPrimitive, TextPrimitive, Time,
+};
+use kokone_log::messages::PlanTarget;
+use kokone_model::frames::{self, PoseJson};
+use kokone_model::{LegJoints, Robot, Side};
+use nalgebra::{Isometry3, Point3};
+
+/// The `/plan/targets` message of a pose.
+pub fn plan_target(pose: &PlannedPose, start_s: f64) -> PlanTarget {
+    let s = &pose.stability;
+    PlanTarget {
+        pose_index: pose.index,
+        phase: pose.phase.clone(),
+        support: match pose.support {
+            kokone_gait::Support::Double => "double",
+            kokone_gait::Support::Left => "left",
+            kokone_gait::Support::Right => "right",
+        }
+        .into(),
+        start_time_s: start_s,
+        duration_s: pose.duration_s,
+        hip: PoseJson::from(&pose.world_from_hip),
+        right_foot: PoseJson::from(&pose.world_from_right_foot),
+        left_foot: PoseJson::from(&pose.world_from_left_foot),
+        other_joints_rad: pose.other_joints_rad.iter().cloned().collect::<BTreeMap<_, _>>(),
+        com_world_m: s.com_world_m,
+        support_polygon_m: s.support_polygon_m.clone(),
+        stability_margin_m: s.margin_m,
+    }
+}
+
+fn v3(x: f64, y: f64, z: f64) -> foxglove::Vector3 {
+    foxglove::Vector3 { x, y, z }
+}
+
+fn fox_pose(p: &Isometry3<f64>) -> foxglove::Pose {
+    let j = PoseJson::from(p);
+    foxglove::Pose {
+        position: v3(j.position.x, j.position.y, j.position.z),
+        orientation: foxglove::Quaternion {
+            x: j.orientation.x,
+            y: j.orientation.y,
+            z: j.orientation.z,
+            w: j.orientation.w,
+        },
+    }
+}
+
+fn transform(time: Time, parent: &str, child: &str, p: &Isometry3<f64>) -> FrameTransform {
+    let f = fox_pose(p);
+    FrameTransform {
+        timestamp: time,
+        parent_frame_id: parent.into(),
+        child_frame_id: child.into(),
+        translation: f.position,
+        rotation: f.orientation,
+    }
+}
+
+const GREY: Color = Color { r: 0.75, g: 0.75, b: 0.8, a: 1.0 };
+const RED: Color = Color { r: 0.9, g: 0.15, b: 0.1, a: 1.0 };
+const GREEN: Color = Color { r: 0.1, g: 0.75, b: 0.25, a: 0.6 };
+const BLUE: Color = Color { r: 0.2, g: 0.4, b: 0.9, a: 0.5 };
+
+/// The robot as Foxglove shows it at one pose: `/joint_states`, `/tf` (a chain from `world`
+/// to each foot) and `/scene` (legs, soles, centre of mass, support polygon, foot targets and
+/// a label), stamped `t` (ns).
+pub fn robot_messages(
+    robot: &Robot,
+    pose: &PlannedPose,
+    joints: &[LegJoints; 2],
+    t: u64,
+) -> (JointStates, FrameTransforms, SceneUpdate) {
+    let time = Time::from_nanos(t);
+    let mut states = Vec::with_capacity(22);
+    let mut transforms = vec![transform(time, frames::WORLD, frames::HIP, &pose.world_from_hip)];
+    let mut chains = Vec::new();
+    let mut feet = Vec::new();
+    for (k, side) in Side::BOTH.into_iter().enumerate() {
+        let leg = robot.leg(side);
+        for (j, &a) in leg.joints.iter().zip(&joints[k]) {
+            states.push(JointState { name: j.name.clone(), position: a });
+        }
+        let f = leg.frames(&joints[k]);
+        // The frame tree is a chain: hip → base → link1 → … → link6 → foot.
+        transforms.push(transform(time, frames::HIP, &frames::leg_base_frame(side), &f.hip_from_base));
+        let mut parent_name = frames::leg_base_frame(side);
+        let mut parent = f.hip_from_base;
+        for (i, link) in f.hip_from_links.iter().enumerate() {
+            let name = frames::leg_link_frame(side, i + 1);
+            transforms.push(transform(time, &parent_name, &name, &(parent.inverse() * link)));
+            parent_name = name;
+            parent = *link;
+        }
+        transforms.push(transform(
+            time,
+            &parent_name,
+            &frames::foot_frame(side),
+            &(parent.inverse() * f.hip_from_foot),
+        ));
+        let world = |p: &Isometry3<f64>| {
+            let q = (pose.world_from_hip * p).translation.vector;
+            v3(q.x, q.y, q.z)
+        };
+        let hip = pose.world_from_hip.translation.vector;
+        let mut points = vec![v3(hip.x, hip.y, hip.z), world(&f.hip_from_base)];
+        points.extend(f.hip_from_links.iter().map(world));
+        chains.push(LinePrimitive {
+            line_type: 0,
+            pose: foxglove::Pose::identity(),
+            thickness: 0.004,
+            scale_invariant: false,
+            points,
+            color: GREY,
+            colors: Vec::new(),
+            indices: Vec::new(),
+        });
+        let foot = pose.world_from_hip * f.hip_from_foot;
+        let d = &robot.description().foot;
+        let sole = foot * nalgebra::Translation3::new(d.sole_centre_in_foot_m[0], d.sole_centre_in_foot_m[1], 0.002);
+        feet.push(SizedPrimitive { pose: fox_pose(&sole), size: v3(d.length_m, d.width_m, 0.004), color: BLUE });
+    }
+    // In the description's order, whatever order the plan lists them in.
+    for j in &robot.description().other_joints {
+        if let Some((_, a)) = pose.other_joints_rad.iter().find(|(n, _)| *n == j.name) {
+            states.push(JointState { name: j.name.clone(), position: *a });
+        }
+    }
+    let joint_states = JointStates { timestamp: time, joints: states };
+    let tf = FrameTransforms { transforms };
+    // The scene, in the world frame: the legs, the soles, the centre of mass and its
+    // projection, the support polygon, the foot targets and a label.
+    let s = &pose.stability;
+    let ball = |p: [f64; 3], size: f64, color: Color| SizedPrimitive {
+        pose: fox_pose(&Isometry3::translation(p[0], p[1], p[2])),
+        size: v3(size, size, size),
+        color,
+    };
+    let mut robot_entity = SceneEntity::new(time, frames::WORLD, "robot");
+    robot_entity.lines = chains;
+    robot_entity.cubes = feet;
+    let mut com = SceneEntity::new(time, frames::WORLD, "centre_of_mass");
+    com.spheres = vec![ball(s.com_world_m, 0.012, RED), ball([s.com_world_m[0], s.com_world_m[1], 0.0], 0.006, RED)];
+    let mut support = SceneEntity::new(time, frames::WORLD, "support_polygon");
+    support.lines = vec![LinePrimitive {
+        line_type: 1,
+        pose: foxglove::Pose::identity(),
+        thickness: 0.002,
+        scale_invariant: false,
+        points: s.support_polygon_m.iter().map(|p| v3(p[0], p[1], 0.0005)).collect(),
+        color: GREEN,
+        colors: Vec::new(),
+        indices: Vec::new(),
+    }];
+    let mut targets = SceneEntity::new(time, frames::WORLD, "foot_targets");
+    for side in Side::BOTH {
+        let p = pose.world_from_foot(side).transform_point(&Point3::origin());
+        targets.spheres.push(ball([p.x, p.y, p.z], 0.008, Color { r: 1.0, g: 0.8, b: 0.0, a: 0.8 }));
+    }
+    let hip = pose.world_from_hip.translation.vector;
+    targets.texts.push(TextPrimitive {
+        pose: fox_pose(&Isometry3::translation(hip.x, hip.y, hip.z + 0.2)),
+        billboard: true,
+        font_size: 14.0,
+        scale_invariant: true,
+        color: GREY,
+        text: format!("pose {} {} (margin {:.1} mm)", pose.index, pose.phase, s.margin_m * 1000.0),
+    });
+    (joint_states, tf, SceneUpdate { deletions: Vec::new(), entities: vec![robot_entity, com, support, targets] })
+}

@@ -1,0 +1,406 @@
+//! A recorded session from its header to its last message: the per-pose loop (plan, solve,
+//! present, encode, send, wait) and the re-send of a replay, over one recorder and one
+//! optional transport.
+//!
+//! The caller hands it the output (anything `Write + Seek`: the binary opens the file) and the
+//! transport (opened from a [`kokone_ssc32::PortSpec`]); the session writes the header and the
+//! URDF, runs, and [`Session::finish`] closes the recording whatever happened before.
+
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+use std::time::Duration;
+
+use kokone_ga::{GaOptions, GenerationReport, Observer};
+use kokone_gait::PlannedPose;
+use kokone_log::foxglove::LogLevel;
+use kokone_log::messages::{CommandServo, GaGeneration, IkSolution, PlanParams, Ssc32Command};
+use kokone_log::{LogError, Recorder, Topic};
+use kokone_model::frames;
+use kokone_model::{LegJoints, Robot, Side};
+use kokone_ssc32::{Calibration, EncodeOptions, EncodedFrame, Port, Transport};
+
+use crate::replay::{self, Jitter, Schedule};
+use crate::{Control, GivenIk, PipelineError, SessionConfig, Solver, Summary, ga_seed, log_line, present};
+
+/// What a recording says about itself before its first pose.
+#[derive(Debug, Clone, Copy)]
+pub enum Header<'a> {
+    /// A session: description, calibration, plan parameters, the URDF.
+    Session(&'a PlanParams),
+    /// A replay: the recording's own description, calibration and plan parameters, as recorded.
+    Replay(&'a kokone_log::Recording),
+}
+
+/// One recording from open to finish.
+pub struct Session<'a, W: Write + Seek, P: Port> {
+    robot: &'a Robot,
+    calibration: &'a Calibration,
+    config: SessionConfig,
+    recorder: Recorder<W>,
+    transport: Option<Transport<P>>,
+    /// The port clock when the session started.
+    port_epoch: Duration,
+    /// The joints of the last pose (the closed form picks the solution nearest them).
+    reference: [LegJoints; 2],
+    /// The angles last encoded (the encoder's speed check starts from them).
+    previous: Vec<(String, f64)>,
+    summary: Summary,
+}
+
+impl<W: Write + Seek, P: Port> std::fmt::Debug for Session<'_, W, P> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Session").field("summary", &self.summary).finish_non_exhaustive()
+    }
+}
+
+impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
+    /// Starts a recording into `out` with the session `metadata`, writes its header and flushes.
+    pub fn start(
+        robot: &'a Robot,
+        calibration: &'a Calibration,
+        config: SessionConfig,
+        header: Header<'_>,
+        out: W,
+        metadata: &BTreeMap<String, String>,
+        transport: Option<Transport<P>>,
+    ) -> Result<Self, PipelineError> {
+        let mut recorder = Recorder::new(out, metadata)?;
+        let t = config.base_time_ns;
+        match header {
+            Header::Session(params) => {
+                recorder.write(Topic::RobotDescription, t, robot.description())?;
+                recorder.write(Topic::Calibration, t, calibration.file())?;
+                recorder.write(Topic::PlanParams, t, params)?;
+                let urdf = kokone_model::urdf::urdf(robot);
+                recorder.attach("robot.urdf", "application/xml", t, urdf.as_bytes())?;
+            }
+            Header::Replay(rec) => {
+                for topic in [Topic::RobotDescription, Topic::Calibration, Topic::PlanParams] {
+                    if let Some(m) = rec.on(topic).next() {
+                        recorder.write_raw(topic, t, &m.data)?;
+                    }
+                }
+            }
+        }
+        recorder.flush()?;
+        let port_epoch = transport.as_ref().map_or(Duration::ZERO, |tr| tr.port().now());
+        Ok(Session {
+            robot,
+            calibration,
+            reference: [robot.leg(Side::Right).neutral(), robot.leg(Side::Left).neutral()],
+            previous: Vec::new(),
+            summary: Summary { min_margin_m: f64::INFINITY, ..Summary::default() },
+            config,
+            recorder,
+            transport,
+            port_epoch,
+        })
+    }
+
+    /// Messages written so far, per topic.
+    pub fn counts(&self) -> &BTreeMap<Topic, u64> {
+        self.recorder.counts()
+    }
+
+    /// Finishes the recording (summary, indexes, footer); returns the output and the transport.
+    pub fn finish(self) -> Result<(W, Option<Transport<P>>), PipelineError> {
+        Ok((self.recorder.finish()?, self.transport))
+    }
+
+    fn ns(&self, s: f64) -> u64 {
+        self.config.base_time_ns + (s * 1e9).round() as u64
+    }
+
+    /// The port clock since the session started, as a log time.
+    fn port_ns(&self) -> Option<u64> {
+        let tr = self.transport.as_ref()?;
+        Some(self.config.base_time_ns + crate::duration_ns(tr.port().now().saturating_sub(self.port_epoch)))
+    }
+
+    /// Runs a plan. Without a transport nothing is sent (plan, IK and encoding are still
+    /// recorded). With `given`, one entry per pose, the IK stage is not run: its recorded
+    /// messages are written again and its joints are encoded. A stage that fails stops the
+    /// session; the failure is on `/log`.
+    pub fn run(
+        &mut self,
+        plan: &[PlannedPose],
+        given: Option<&[GivenIk]>,
+        control: &mut dyn Control,
+    ) -> Result<Summary, PipelineError> {
+        let mut start_s = 0.0;
+        for pose in plan {
+            let t = self.ns(start_s);
+            let given_pose = given.and_then(|g| g.get(pose.index as usize));
+            if let Err(e) = self.pose(pose, given_pose, start_s, control) {
+                let at = self.port_ns().map_or(t, |p| p.max(t));
+                log_line(&mut self.recorder, at, LogLevel::Error, &e.to_string())?;
+                self.recorder.flush()?;
+                return Err(e);
+            }
+            self.summary.poses_done += 1;
+            self.summary.min_margin_m = self.summary.min_margin_m.min(pose.stability.margin_m);
+            start_s += pose.duration_s;
+            self.recorder.flush()?;
+            control.pose_done(pose);
+        }
+        self.summary.duration_s = start_s;
+        if self.summary.min_margin_m == f64::INFINITY {
+            self.summary.min_margin_m = 0.0;
+        }
+        let done = format!("session done: {} poses", self.summary.poses_done);
+        let t = self.ns(start_s);
+        log_line(&mut self.recorder, t, LogLevel::Info, &done)?;
+        Ok(self.summary.clone())
+    }
+
+    /// Re-sends a replay's schedule (see [`replay::replay`]).
+    pub fn replay(&mut self, schedule: &Schedule<'_>, control: &mut dyn Control) -> Result<Jitter, PipelineError> {
+        let transport = self.transport.as_mut().ok_or(PipelineError::NoPort)?;
+        replay::replay(schedule, transport, &mut self.recorder, self.config.base_time_ns, control)
+    }
+
+    /// One pose: plan, solve, present, encode, send, wait.
+    fn pose(
+        &mut self,
+        pose: &PlannedPose,
+        given: Option<&GivenIk>,
+        start_s: f64,
+        control: &mut dyn Control,
+    ) -> Result<(), PipelineError> {
+        if control.should_stop() {
+            return Err(PipelineError::Interrupted { pose: pose.index });
+        }
+        let t = self.ns(start_s);
+        self.recorder.write(Topic::PlanTargets, t, &present::plan_target(pose, start_s))?;
+        let joints = self.solve(pose, given, t, control)?;
+        let (joint_states, tf, scene) = present::robot_messages(self.robot, pose, &joints, t);
+        self.recorder.write(Topic::JointStates, t, &joint_states)?;
+        self.recorder.write(Topic::Tf, t, &tf)?;
+        self.recorder.write(Topic::Scene, t, &scene)?;
+        let encoded = self.encode(pose, &joints, t)?;
+        self.send(pose, &encoded, start_s, control)
+    }
+
+    /// Both legs' joints: recorded (`given`), closed form or GA. Records `/ik/solution` (and the
+    /// GA's generations); refuses an unconverged solve unless allowed.
+    fn solve(
+        &mut self,
+        pose: &PlannedPose,
+        given: Option<&GivenIk>,
+        t: u64,
+        control: &mut dyn Control,
+    ) -> Result<[LegJoints; 2], PipelineError> {
+        if let Some(g) = given {
+            for data in &g.generations {
+                self.recorder.write_raw(Topic::GaGeneration, t, data)?;
+            }
+        }
+        let mut joints = self.reference;
+        for (k, side) in Side::BOTH.into_iter().enumerate() {
+            let solution = match given {
+                Some(g) => g.solutions[k].clone(),
+                None => self.solve_leg(pose, side, k, t, control)?,
+            };
+            if solution.solver == "ga" {
+                self.summary.ga_solves += 1;
+                self.summary.ga_converged += u32::from(solution.converged);
+                self.summary.ga_generations += u64::from(solution.generations);
+            }
+            self.recorder.write(Topic::IkSolution, t, &solution)?;
+            self.summary.worst_position_error_m = self.summary.worst_position_error_m.max(solution.position_error_m);
+            if !solution.converged && !self.config.send_unconverged {
+                let target = if let Solver::Ga(o) = &self.config.solver { o.target_fitness } else { 0.0 };
+                return Err(PipelineError::NotConverged {
+                    pose: pose.index,
+                    leg: side,
+                    fitness: solution.fitness.unwrap_or(f64::NAN),
+                    target,
+                });
+            }
+            joints[k] = solution.joints_rad;
+        }
+        self.reference = joints;
+        Ok(joints)
+    }
+
+    fn solve_leg(
+        &mut self,
+        pose: &PlannedPose,
+        side: Side,
+        k: usize,
+        t: u64,
+        control: &mut dyn Control,
+    ) -> Result<IkSolution, PipelineError> {
+        let leg = self.robot.leg(side);
+        let target = pose.hip_from_foot(side);
+        let index = pose.index;
+        let solution = |solver: &str, joints_rad: LegJoints| IkSolution {
+            pose_index: index,
+            leg: side,
+            solver: solver.into(),
+            joint_names: leg.joints.iter().map(|j| j.name.clone()).collect(),
+            joints_rad,
+            fitness: None,
+            position_error_m: 0.0,
+            orientation_error_rad: 0.0,
+            converged: true,
+            generations: 0,
+            restarts: 0,
+        };
+        match &self.config.solver {
+            Solver::Analytic => {
+                let q = leg.ik_nearest(&target, &self.reference[k]).map_err(|error| PipelineError::Ik {
+                    pose: index,
+                    leg: side,
+                    error,
+                })?;
+                let (dp, dr) = frames::pose_error(&leg.hip_from_foot(&q), &target);
+                Ok(IkSolution { position_error_m: dp, orientation_error_rad: dr, ..solution("analytic", q) })
+            }
+            Solver::Ga(options) => {
+                let options = GaOptions { seed: ga_seed(options.seed, index, side), ..*options };
+                let mut observer = GaRecorder { recorder: &mut self.recorder, time_ns: t, control, error: None };
+                let r = kokone_ga::solve(leg, &target, index, &options, &mut observer)
+                    .map_err(|error| PipelineError::Ga { pose: index, error })?;
+                if let Some(e) = observer.error {
+                    return Err(e.into());
+                }
+                Ok(IkSolution {
+                    fitness: Some(r.fitness),
+                    position_error_m: r.position_error_m,
+                    orientation_error_rad: r.orientation_error_rad,
+                    converged: r.converged,
+                    generations: r.generations,
+                    restarts: r.restarts,
+                    ..solution("ga", r.joints_rad)
+                })
+            }
+        }
+    }
+
+    /// Every servo of the pose through the calibration, into `/ssc32/command`.
+    fn encode(&mut self, pose: &PlannedPose, joints: &[LegJoints; 2], t: u64) -> Result<EncodedFrame, PipelineError> {
+        let mut frame: Vec<(&str, f64)> = Vec::with_capacity(22);
+        for (k, side) in Side::BOTH.into_iter().enumerate() {
+            for (j, &a) in self.robot.leg(side).joints.iter().zip(&joints[k]) {
+                frame.push((j.name.as_str(), a));
+            }
+        }
+        for (name, a) in &pose.other_joints_rad {
+            frame.push((name.as_str(), *a));
+        }
+        let previous: Vec<(&str, f64)> = self.previous.iter().map(|(n, a)| (n.as_str(), *a)).collect();
+        let options = EncodeOptions { speed_policy: self.config.speed_policy, ..EncodeOptions::timed(pose.duration_s) };
+        let encoded = kokone_ssc32::encode(self.calibration, &frame, &previous, &options)
+            .map_err(|error| PipelineError::Ssc32 { pose: pose.index, error })?;
+        self.recorder.write(Topic::Ssc32Command, t, &command_message(pose.index, &encoded))?;
+        self.previous = frame.iter().map(|(n, a)| (n.to_string(), *a)).collect();
+        Ok(encoded)
+    }
+
+    /// Waits for the pose's start, sends its frame, waits out the move on the port's clock and
+    /// asks the board (`Q`) until it is done. Nothing without a transport.
+    fn send(
+        &mut self,
+        pose: &PlannedPose,
+        encoded: &EncodedFrame,
+        start_s: f64,
+        control: &mut dyn Control,
+    ) -> Result<(), PipelineError> {
+        if self.transport.is_none() {
+            return Ok(());
+        }
+        let ssc = |error| PipelineError::Ssc32 { pose: pose.index, error };
+        self.wait_until(Duration::from_secs_f64(start_s), pose.index, control)?;
+        self.transport_mut()?.send(&encoded.bytes).map_err(ssc)?;
+        self.summary.frames_sent += 1;
+        self.drain()?;
+        self.wait_until(Duration::from_secs_f64(start_s + pose.duration_s), pose.index, control)?;
+        self.transport_mut()?.wait_until_idle(Duration::from_millis(20), Duration::from_secs(2)).map_err(ssc)?;
+        self.drain()?;
+        Ok(())
+    }
+
+    fn transport_mut(&mut self) -> Result<&mut Transport<P>, PipelineError> {
+        self.transport.as_mut().ok_or(PipelineError::NoPort)
+    }
+
+    /// Waits on the port clock until `until` (since the session's start), flushing the
+    /// recording at least every `flush_interval`.
+    fn wait_until(&mut self, until: Duration, pose: u32, control: &mut dyn Control) -> Result<(), PipelineError> {
+        let (epoch, flush_interval) = (self.port_epoch, self.config.flush_interval);
+        loop {
+            let tr = self.transport_mut()?;
+            let now = tr.port().now().saturating_sub(epoch);
+            if now >= until {
+                return Ok(());
+            }
+            if control.should_stop() {
+                return Err(PipelineError::Interrupted { pose });
+            }
+            tr.pause((until - now).min(flush_interval));
+            self.drain()?;
+            self.recorder.flush()?;
+        }
+    }
+
+    /// Moves the transport's log into `/ssc32/tx` and `/ssc32/rx`.
+    fn drain(&mut self) -> Result<(), LogError> {
+        let Some(tr) = self.transport.as_mut() else { return Ok(()) };
+        let (tx, rx) = crate::record_transfers(tr, &mut self.recorder, self.config.base_time_ns, self.port_epoch)?;
+        self.summary.tx_bytes += tx;
+        self.summary.rx_bytes += rx;
+        Ok(())
+    }
+}
+
+/// The `/ssc32/command` message of an encoded frame.
+fn command_message(pose_index: u32, encoded: &EncodedFrame) -> Ssc32Command {
+    Ssc32Command {
+        pose_index,
+        time_ms: encoded.time_ms,
+        stretched_from_ms: encoded.stretched_from_ms,
+        servos: encoded
+            .servos
+            .iter()
+            .map(|s| CommandServo {
+                joint: s.joint.clone(),
+                channel: s.channel,
+                angle_rad: s.angle_rad,
+                pulse_width_us: s.pulse_width_us,
+                speed_us_per_s: s.speed_us_per_s,
+            })
+            .collect(),
+        ascii: String::from_utf8_lossy(&encoded.bytes).into_owned(),
+        bytes_len: u32::try_from(encoded.bytes.len()).unwrap_or(u32::MAX),
+    }
+}
+
+/// Records every GA generation on `/ik/ga/generation` and passes it to the control.
+struct GaRecorder<'a, W: Write + Seek> {
+    recorder: &'a mut Recorder<W>,
+    time_ns: u64,
+    control: &'a mut dyn Control,
+    error: Option<LogError>,
+}
+
+impl<W: Write + Seek> Observer for GaRecorder<'_, W> {
+    fn generation(&mut self, r: &GenerationReport) {
+        self.control.generation(r);
+        if self.error.is_some() {
+            return;
+        }
+        let msg = GaGeneration {
+            pose_index: r.pose_index,
+            leg: r.leg,
+            restart: r.restart,
+            generation: r.generation,
+            best_fitness: r.best_fitness,
+            mean_fitness: r.mean_fitness,
+            best_joints_rad: r.best_joints_rad,
+        };
+        if let Err(e) = self.recorder.write(Topic::GaGeneration, self.time_ns, &msg) {
+            self.error = Some(e);
+        }
+    }
+}
