@@ -1,28 +1,10 @@
 //! End-to-end tests of the `kokone` binary: real process, real flags, real exit codes.
 
-use std::process::{Command, Output};
-
 use serde_json::Value;
 
-fn kokone(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_kokone")).args(args).output().expect("run kokone")
-}
+mod common;
 
-fn json_ok(args: &[&str]) -> Value {
-    let out = kokone(args);
-    assert!(out.status.success(), "kokone {args:?}: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
-}
-
-/// A refusal: non-zero exit, one line on stderr containing `needle`, nothing on stdout.
-fn refused(args: &[&str], needle: &str) {
-    let out = kokone(args);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "kokone {args:?} must fail");
-    assert!(out.stdout.is_empty(), "kokone {args:?} printed {:?}", String::from_utf8_lossy(&out.stdout));
-    assert!(stderr.contains(needle), "stderr {stderr:?} should contain {needle:?}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
-}
+use common::{json_ok, kokone, refused};
 
 #[test]
 fn fk_reproduces_the_thesis_example_3_in_world_and_thesis_matrices() {

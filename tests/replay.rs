@@ -1,29 +1,12 @@
 //! End-to-end tests of `replay`, `diff` and `recover` with the real binary and the golden files.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
 use serde_json::Value;
 
-fn kokone(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_kokone")).args(args).output().expect("run kokone")
-}
+mod common;
 
-fn golden(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recordings").join(name).display().to_string()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("kokone-replay-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = kokone(args);
-    assert!(out.status.success(), "kokone {args:?}: {}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+use common::{golden, kokone, ok, refused, scratch};
 
 fn diff_json(a: &str, b: &str) -> (i32, Value) {
     let out = kokone(&["diff", "--json", a, b]);
@@ -98,14 +81,6 @@ fn from_ik_with_the_same_seed_reproduces_and_with_another_differs_downstream_onl
     }
     assert_eq!(channel(&report, "/plan/params")["first"]["path"], "/ga/seed", "only the seed parameter changed");
     std::fs::remove_dir_all(&dir).ok();
-}
-
-fn refused(args: &[&str], needle: &str) {
-    let out = kokone(args);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "kokone {args:?} must fail");
-    assert!(stderr.contains(needle), "stderr {stderr:?} should contain {needle:?}");
-    assert!(!stderr.contains("panicked"));
 }
 
 #[test]

@@ -1,31 +1,15 @@
 //! End-to-end tests of recorded sessions with the real binary: `walk`, `run`, `inspect`,
 //! bad input, and a recorder killed mid-walk.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-fn kokone(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_kokone")).args(args).output().expect("run kokone")
-}
+mod common;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("kokone-e2e-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn targets(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recordings/targets").join(name).display().to_string()
-}
-
-fn inspect(path: &Path) -> Value {
-    let out = kokone(&["inspect", "--json", path.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap()
-}
+use common::{inspect, kokone, refused, scratch, targets};
 
 fn count(v: &Value, topic: &str) -> u64 {
     v["channels"]
@@ -91,16 +75,6 @@ fn the_thesis_examples_run_end_to_end() {
         assert_eq!(count(&v, "/ssc32/command"), 3);
     }
     std::fs::remove_dir_all(&dir).ok();
-}
-
-/// A refusal: non-zero exit, one clear line on stderr, no panic.
-fn refused(args: &[&str], needle: &str) {
-    let out = kokone(args);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "kokone {args:?} must fail");
-    assert!(stderr.contains(needle), "stderr {stderr:?} should contain {needle:?}");
-    assert!(!stderr.contains("panicked"));
-    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr:?}");
 }
 
 #[test]

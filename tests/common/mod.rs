@@ -29,11 +29,29 @@ pub fn ok(args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
-/// A command that must fail with `needle` in its one-line error, without a panic.
+/// JSON on stdout of a command that must succeed.
+pub fn json_ok(args: &[&str]) -> serde_json::Value {
+    serde_json::from_str(&ok(args)).expect("JSON on stdout")
+}
+
+/// `kokone inspect --json` of a recording (which may warn that it is damaged).
+pub fn inspect(path: &std::path::Path) -> serde_json::Value {
+    json_ok(&["inspect", "--json", &path.to_string_lossy()])
+}
+
+/// A targets file of `recordings/targets/`.
+pub fn targets(name: &str) -> String {
+    golden(&format!("targets/{name}"))
+}
+
+/// A refusal: non-zero exit, one line on stderr containing `needle`, nothing on stdout, no
+/// panic.
 pub fn refused(args: &[&str], needle: &str) {
     let out = kokone(args);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "kokone {args:?} must fail");
+    assert!(out.stdout.is_empty(), "kokone {args:?} printed {:?}", String::from_utf8_lossy(&out.stdout));
     assert!(stderr.contains(needle), "stderr {stderr:?} should contain {needle:?}");
     assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(stderr.lines().filter(|l| l.contains("error")).count(), 1, "one error line: {stderr:?}");
 }
