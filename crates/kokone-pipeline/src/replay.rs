@@ -423,6 +423,10 @@ pub struct SolverChoice {
     pub seed: Option<u64>,
     /// Another GA population.
     pub population: Option<usize>,
+    /// Other GA generations per run.
+    pub max_generations: Option<u32>,
+    /// Other GA restarts.
+    pub max_restarts: Option<u32>,
 }
 
 /// What a re-run from a recorded stage needs: the plan, the recorded IK stage when it is not
@@ -462,6 +466,8 @@ pub fn rerun_from(robot: &Robot, rec: &Recording, stage: Stage, choice: SolverCh
         let mut o = recorded_ga.unwrap_or_default();
         o.seed = choice.seed.unwrap_or(o.seed);
         o.population_size = choice.population.unwrap_or(o.population_size);
+        o.max_generations = choice.max_generations.unwrap_or(o.max_generations);
+        o.max_restarts = choice.max_restarts.unwrap_or(o.max_restarts);
         o.validate().map_err(|error| PipelineError::Ga { pose: 0, error })?;
         Solver::Ga(o)
     };

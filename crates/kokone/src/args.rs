@@ -1,8 +1,12 @@
 //! Argument groups that several commands share, declared once.
 
+use std::path::PathBuf;
+
 use clap::{Args, ValueEnum};
+use kokone_ga::GaOptions;
 use kokone_ssc32::PortSpec;
 use kokone_ssc32::transport::FlowControl;
+use serde::Serialize;
 
 /// Serial flow control.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -65,4 +69,89 @@ impl PortArgs {
             })
         }
     }
+}
+
+/// Which IK solver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SolverArg {
+    /// Closed form: exact, about a microsecond, every solution inside the joint ranges.
+    Analytic,
+    /// The thesis' genetic algorithm: seeded, converges to fitness ≤ 0.001 (cm-scaled Frobenius).
+    Ga,
+}
+
+/// The solver and the GA's flags, for every command that solves.
+#[derive(Debug, Clone, Args)]
+pub struct SolverArgs {
+    /// IK solver (default: the GA for walk and run, the closed form for ik, the recording's for
+    /// replay --from).
+    #[arg(long, value_enum)]
+    pub solver: Option<SolverArg>,
+    /// GA seed: same seed, same result, bit for bit (default 1; replay --from: the recording's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// GA population size (default: the GA's default; replay --from: the recording's).
+    #[arg(long)]
+    pub population: Option<usize>,
+    /// GA generations per run before a restart (thesis: 8000).
+    #[arg(long)]
+    pub max_generations: Option<u32>,
+    /// GA restarts after a run that did not converge (thesis: 5).
+    #[arg(long)]
+    pub max_restarts: Option<u32>,
+    /// Show progress on stderr.
+    #[arg(long)]
+    pub progress: bool,
+}
+
+/// The seed of a GA run when none is given.
+pub const DEFAULT_SEED: u64 = 1;
+
+impl SolverArgs {
+    /// The solver asked for, or `default`.
+    pub fn solver_or(&self, default: SolverArg) -> SolverArg {
+        self.solver.unwrap_or(default)
+    }
+
+    /// `base` with the flags given on top (the seed defaults to [`DEFAULT_SEED`]).
+    pub fn ga_options(&self, base: GaOptions) -> GaOptions {
+        GaOptions {
+            seed: self.seed.unwrap_or(DEFAULT_SEED),
+            population_size: self.population.unwrap_or(base.population_size),
+            max_generations: self.max_generations.unwrap_or(base.max_generations),
+            max_restarts: self.max_restarts.unwrap_or(base.max_restarts),
+            ..base
+        }
+    }
+
+    /// Whether any GA flag was given.
+    pub fn any_given(&self) -> bool {
+        self.solver.is_some()
+            || self.seed.is_some()
+            || self.population.is_some()
+            || self.max_generations.is_some()
+            || self.max_restarts.is_some()
+    }
+}
+
+/// What a session may do with a frame the rules would stop.
+#[derive(Debug, Clone, Args)]
+pub struct SendArgs {
+    /// Send frames whose GA solve did not converge (by default such a pose stops the session
+    /// before anything is sent for it).
+    #[arg(long)]
+    pub send_unconverged: bool,
+    /// Lengthen a move that would need a servo faster than its rating, instead of refusing it.
+    #[arg(long)]
+    pub stretch_time: bool,
+}
+
+/// The recording a command writes.
+#[derive(Debug, Clone, Args)]
+pub struct OutArgs {
+    /// The recording to write (default: a name with the UTC time: kokone-<time>.mcap in the
+    /// current folder for sessions, <input>-replay-<time>.mcap beside the input for replays).
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
 }

@@ -12,6 +12,7 @@ use kokone_model::{Leg, LegJoints, Robot, Side};
 use nalgebra::Isometry3;
 use serde::Serialize;
 
+use crate::args::{SolverArg, SolverArgs};
 use crate::io;
 use crate::pose_arg::{JointsDegArg, PoseArg};
 
@@ -172,15 +173,6 @@ pub fn fk(robot: &Robot, args: &FkArgs) -> anyhow::Result<ExitCode> {
     })
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum SolverArg {
-    /// Closed form: exact, about a microsecond, every solution inside the joint ranges.
-    Analytic,
-    /// The thesis' genetic algorithm: seeded, converges to fitness ≤ 0.001 (cm-scaled Frobenius).
-    Ga,
-}
-
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum RouletteArg {
     /// Weight 1/fitness.
@@ -194,39 +186,6 @@ impl From<RouletteArg> for RouletteWeight {
         match r {
             RouletteArg::Reciprocal => RouletteWeight::Reciprocal,
             RouletteArg::ReciprocalOnePlus => RouletteWeight::ReciprocalOnePlus,
-        }
-    }
-}
-
-/// The GA's flags, shared by every command that solves with it.
-#[derive(Debug, Clone, Args)]
-pub struct GaArgs {
-    /// GA seed (same seed, same result, bit for bit).
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// GA population size (default: the GA's default).
-    #[arg(long)]
-    pub population: Option<usize>,
-    /// GA generations per run before a restart (thesis: 8000).
-    #[arg(long)]
-    pub max_generations: Option<u32>,
-    /// GA restarts after a run that did not converge (thesis: 5).
-    #[arg(long)]
-    pub max_restarts: Option<u32>,
-    /// Show the GA's progress on stderr.
-    #[arg(long)]
-    pub progress: bool,
-}
-
-impl GaArgs {
-    pub fn options(&self) -> GaOptions {
-        let d = GaOptions::default();
-        GaOptions {
-            seed: self.seed,
-            population_size: self.population.unwrap_or(d.population_size),
-            max_generations: self.max_generations.unwrap_or(d.max_generations),
-            max_restarts: self.max_restarts.unwrap_or(d.max_restarts),
-            ..d
         }
     }
 }
@@ -260,11 +219,8 @@ pub struct IkArgs {
     /// Reference joints in degrees: the nearest solution is chosen. Default: the neutral stance.
     #[arg(long, value_name = "A,B,C,D,E,F", allow_hyphen_values = true)]
     reference_deg: Option<JointsDegArg>,
-    /// Which solver.
-    #[arg(long, value_enum, default_value = "analytic")]
-    solver: SolverArg,
     #[command(flatten)]
-    ga: GaArgs,
+    solver: SolverArgs,
 }
 
 #[derive(Debug, Serialize)]
@@ -297,7 +253,8 @@ pub fn ik(robot: &Robot, args: &IkArgs) -> anyhow::Result<ExitCode> {
         (None, None) => anyhow::bail!("give the foot pose with --foot-in-hip or --foot-in-world"),
     };
     let reference = args.reference_deg.map_or_else(|| leg.neutral(), |r| r.0.map(f64::to_radians));
-    let (q, all_solutions_deg, ga) = match args.solver {
+    let solver = args.solver.solver_or(SolverArg::Analytic);
+    let (q, all_solutions_deg, ga) = match solver {
         SolverArg::Analytic => {
             let solutions = leg
                 .ik_all(&hip_from_foot)
@@ -306,8 +263,9 @@ pub fn ik(robot: &Robot, args: &IkArgs) -> anyhow::Result<ExitCode> {
             (q, Some(solutions.as_slice().iter().map(|s| s.map(f64::to_degrees)).collect()), None)
         }
         SolverArg::Ga => {
-            let options = args.ga.options();
-            let progress = GaProgress::new(args.ga.progress, &options);
+            let options = args.solver.ga_options(GaOptions::default());
+            options.validate()?;
+            let progress = GaProgress::new(args.solver.progress, &options);
             let mut observer = |r: &GenerationReport| progress.update(r);
             let result = kokone_ga::solve(leg, &hip_from_foot, 0, &options, &mut observer)?;
             progress.finish();
@@ -317,13 +275,16 @@ pub fn ik(robot: &Robot, args: &IkArgs) -> anyhow::Result<ExitCode> {
     let unconverged = ga.as_ref().filter(|r| !r.converged).map(|r| {
         format!(
             "the GA did not converge: best fitness {:.6} > {} after {} generations and {} restarts (printed above); the foot may be out of reach: try `--solver analytic`, another --seed or more --max-restarts",
-            r.fitness, args.ga.options().target_fitness, r.generations, r.restarts
+            r.fitness,
+            args.solver.ga_options(GaOptions::default()).target_fitness,
+            r.generations,
+            r.restarts
         )
     });
     let (position_error_m, orientation_error_rad) = frames::pose_error(&leg.hip_from_foot(&q), &hip_from_foot);
     io::print_json(&IkOut {
         leg: side,
-        solver: args.solver,
+        solver,
         foot_in_hip: (&hip_from_foot).into(),
         joints: joints_json(leg, &q),
         joints_deg: q.map(f64::to_degrees),

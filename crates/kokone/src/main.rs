@@ -20,6 +20,7 @@ mod recording_file;
 mod replay_cmd;
 mod session;
 mod ssc32_cmd;
+mod walk_cmd;
 
 /// Kokone: kinematics, genetic-algorithm IK, SSC-32 control and MCAP recording for a small
 /// humanoid (the 2009 thesis robot by default).
@@ -51,9 +52,9 @@ enum Command {
     /// Inverse kinematics of one leg: the joints that put the foot at a pose.
     Ik(kinematics::IkArgs),
     /// Walk: plan the thesis' static walk, solve, encode, send, and record it all (MCAP).
-    Walk(session::WalkArgs),
+    Walk(walk_cmd::WalkArgs),
     /// Run a scripted motion (keyframes of hip and feet), recorded like a walk.
-    Run(session::RunArgs),
+    Run(walk_cmd::RunArgs),
     /// Print a recording's channels, message counts, time range, damage and session metadata.
     Inspect(recording_cmd::InspectArgs),
     /// Re-send a recording's SSC-32 frames on their schedule, or re-run its stages (--from).
@@ -164,8 +165,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Urdf { out } => kinematics::write_urdf(&robot, out.as_deref(), files()),
         Command::Calibration => io::print_json(calibration()?.file()),
         Command::Emulator(args) => ssc32_cmd::emulator(args),
-        Command::Walk(args) => session::walk(&robot, &calibration()?, args, files()),
-        Command::Run(args) => session::run(&robot, &calibration()?, args, files()),
+        Command::Walk(args) => walk_cmd::walk(&robot, &calibration()?, args, files()),
+        Command::Run(args) => walk_cmd::run(&robot, &calibration()?, args, files()),
         Command::Inspect(args) => recording_cmd::inspect(args),
         Command::Replay(args) => replay_cmd::replay(&robot, &calibration()?, args, files()),
         Command::Diff(args) => recording_cmd::diff(args),

@@ -14,10 +14,9 @@ use kokone_pipeline::replay::{self, ReplayOptions, Schedule, Scheduled, SolverCh
 use kokone_pipeline::{Header, NoControl, PipelineError, Session, SessionConfig};
 use kokone_ssc32::{Calibration, MotionGuard, Port as _, PortSpec};
 
-use crate::args::PortArgs;
+use crate::args::{OutArgs, PortArgs, SendArgs, SolverArg, SolverArgs};
 use crate::control::CliControl;
 use crate::io::{self, Files, Written};
-use crate::kinematics::SolverArg;
 use crate::recording_file;
 use crate::session::{self, Setup};
 
@@ -63,27 +62,14 @@ pub struct ReplayArgs {
     /// Replay a recording made with another robot description or calibration.
     #[arg(long)]
     force: bool,
-    /// IK solver for --from plan|ik (default: the recording's).
-    #[arg(long, value_enum, requires = "from")]
-    solver: Option<SolverArg>,
-    /// GA seed for --from plan|ik (default: the recording's).
-    #[arg(long, requires = "from")]
-    seed: Option<u64>,
-    /// GA population for --from plan|ik (default: the recording's).
-    #[arg(long, requires = "from")]
-    population: Option<usize>,
-    /// With --from: send frames whose GA solve did not converge.
-    #[arg(long, requires = "from")]
-    send_unconverged: bool,
-    /// With --from: lengthen a move that is faster than the servos, instead of refusing it.
-    #[arg(long, requires = "from")]
-    stretch_time: bool,
-    /// The new recording (default: <input>-replay-<UTC time>.mcap beside the input).
-    #[arg(long, value_name = "FILE")]
-    out: Option<PathBuf>,
-    /// Show progress.
-    #[arg(long)]
-    progress: bool,
+    /// With --from: the solver of the re-run (the GA's flags on top of the recording's).
+    #[command(flatten)]
+    solver: SolverArgs,
+    /// With --from: what the re-run may send.
+    #[command(flatten)]
+    send: SendArgs,
+    #[command(flatten)]
+    out: OutArgs,
     #[command(flatten)]
     port: PortArgs,
 }
@@ -99,6 +85,11 @@ pub fn replay(robot: &Robot, calibration: &Calibration, args: &ReplayArgs, files
     let end = args.end.unwrap_or(f64::INFINITY);
     if !(args.start.is_finite() && args.start >= 0.0 && args.start < end) {
         anyhow::bail!("--start {} must be at least 0 and before --end {}", num(args.start), num(end));
+    }
+    if args.from.is_none() && (args.solver.any_given() || args.send.send_unconverged || args.send.stretch_time) {
+        anyhow::bail!(
+            "--solver, --seed, --population, --max-generations, --max-restarts, --send-unconverged and --stretch-time apply to re-runs: add --from plan|ik|encode"
+        );
     }
     let files = files.and_reading(&args.file);
     // Reading warns of damage before anything is sent.
@@ -153,7 +144,7 @@ fn resend(
         .port
         .spec(PortSpec::Emulator)
         .context("--no-port sends nothing and replay has nothing else to do: use --dry-run to see the frames")?;
-    let out_path = args.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, "replay"));
+    let out_path = args.out.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, "replay"));
     let out = files.output(&out_path, Written::AsItRuns)?;
     let transport = kokone_ssc32::open(&spec, MotionGuard::new(calibration))?;
     let base = if transport.port().is_real_time() { recording_file::wall_clock_ns() } else { 0 };
@@ -163,7 +154,7 @@ fn resend(
     let file = std::io::BufWriter::new(out.create("recording")?);
     let mut session = Session::start(robot, calibration, config, Header::Replay(rec), file, &metadata, Some(transport))
         .with_context(|| format!("cannot write {}", out_path.display()))?;
-    let mut control = CliControl::new(schedule.len(), "frames", args.progress, true)?;
+    let mut control = CliControl::new(schedule.len(), "frames", args.solver.progress, true)?;
     let result = session.replay(&schedule, &mut control);
     drop(control);
     session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
@@ -207,9 +198,11 @@ fn rerun_stages(
         StageArg::Encode => Stage::Encode,
     };
     let choice = SolverChoice {
-        analytic: args.solver.map(|s| s == SolverArg::Analytic),
-        seed: args.seed,
-        population: args.population,
+        analytic: args.solver.solver.map(|s| s == SolverArg::Analytic),
+        seed: args.solver.seed,
+        population: args.solver.population,
+        max_generations: args.solver.max_generations,
+        max_restarts: args.solver.max_restarts,
     };
     let rerun = replay::rerun_from(robot, rec, stage, choice)
         .with_context(|| format!("{} cannot be re-run", args.file.display()))?;
@@ -217,11 +210,10 @@ fn rerun_stages(
         solver: rerun.solver,
         rrd: None,
         seed: rerun.seed,
-        send_unconverged: args.send_unconverged,
-        stretch_time: args.stretch_time,
-        out: Some(args.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, "rerun"))),
+        send: args.send.clone(),
+        out: Some(args.out.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, "rerun"))),
         port: if args.dry_run { None } else { args.port.spec(PortSpec::Emulator) },
-        progress: args.progress,
+        progress: args.solver.progress,
         given: rerun.given.as_deref(),
     };
     if args.dry_run {
