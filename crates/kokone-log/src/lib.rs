@@ -26,4 +26,4 @@ pub mod topic;
 pub use error::LogError;
 pub use reader::{Recording, read};
 pub use recorder::Recorder;
-pub use topic::Topic;
+pub use topic::{Message, Topic};

@@ -162,6 +162,16 @@ pub struct SerialBytes {
     pub text: String,
 }
 
+/// `/ssc32/tx`: bytes sent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct TxBytes(pub SerialBytes);
+
+/// `/ssc32/rx`: bytes received.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct RxBytes(pub SerialBytes);
+
 /// Bytes as readable text: printable ASCII as is, `\r` as `\r`, others as `\xNN`.
 pub fn bytes_as_text(bytes: &[u8]) -> String {
     let mut s = String::with_capacity(bytes.len());

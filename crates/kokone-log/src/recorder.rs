@@ -4,10 +4,8 @@
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
 
-use serde::Serialize;
-
 use crate::error::{LogError, mcap_error};
-use crate::topic::Topic;
+use crate::topic::{Message, Topic};
 
 /// Name of the MCAP metadata record with the session's facts.
 pub const SESSION_METADATA: &str = "kokone.session";
@@ -65,14 +63,14 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(Recorder { writer, channel_ids, sequence: 0, messages: BTreeMap::new() })
     }
 
-    /// Writes one message at `log_time_ns` (nanoseconds; the session's clock).
-    pub fn write<T: Serialize>(&mut self, topic: Topic, log_time_ns: u64, message: &T) -> Result<(), LogError> {
+    /// Writes one message on its channel at `log_time_ns` (nanoseconds; the session's clock).
+    pub fn write<M: Message>(&mut self, log_time_ns: u64, message: &M) -> Result<(), LogError> {
         let data = serde_json::to_vec(message)
-            .map_err(|e| LogError::Message { topic: topic.name().into(), cause: e.to_string() })?;
-        self.write_raw(topic, log_time_ns, &data)
+            .map_err(|e| LogError::Message { topic: M::TOPIC.name().into(), cause: e.to_string() })?;
+        self.write_raw(M::TOPIC, log_time_ns, &data)
     }
 
-    /// Writes one message's JSON bytes as they are.
+    /// Writes one message's JSON bytes as they are (a message copied from a recording).
     pub fn write_raw(&mut self, topic: Topic, log_time_ns: u64, data: &[u8]) -> Result<(), LogError> {
         let channel_id = self.channel_ids[&topic];
         let header = mcap::records::MessageHeader {

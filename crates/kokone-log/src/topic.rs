@@ -1,4 +1,37 @@
-//! The channels of a Kokone recording and their schemas (the files in `schemas/`).
+//! The channels of a Kokone recording and their schemas (the files in `schemas/`), and the
+//! [`Message`] trait that ties each message type to its channel.
+
+/// A message type and the one channel it is recorded on: the recorder takes only a
+/// `/plan/targets` message on `/plan/targets`.
+pub trait Message: serde::Serialize {
+    /// The channel.
+    const TOPIC: Topic;
+}
+
+/// Messages on their channels.
+macro_rules! on_topic {
+    ($($t:ty => $topic:ident),* $(,)?) => {
+        $(impl Message for $t {
+            const TOPIC: Topic = Topic::$topic;
+        })*
+    };
+}
+
+on_topic! {
+    kokone_model::RobotDescription => RobotDescription,
+    crate::messages::PlanParams => PlanParams,
+    crate::messages::PlanTarget => PlanTargets,
+    crate::messages::GaGeneration => GaGeneration,
+    crate::messages::IkSolution => IkSolution,
+    crate::messages::Ssc32Command => Ssc32Command,
+    crate::messages::TxBytes => Ssc32Tx,
+    crate::messages::RxBytes => Ssc32Rx,
+    crate::messages::ReplayFrame => ReplayFrame,
+    crate::foxglove::FrameTransforms => Tf,
+    crate::foxglove::SceneUpdate => Scene,
+    crate::foxglove::JointStates => JointStates,
+    crate::foxglove::Log => Log,
+}
 
 /// Every channel of a recording.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]

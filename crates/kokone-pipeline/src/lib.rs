@@ -29,8 +29,8 @@ pub use session::{Header, Session};
 use kokone_ga::{GaOptions, GenerationReport};
 use kokone_gait::PlannedPose;
 use kokone_log::foxglove::{Log, LogLevel, Time};
-use kokone_log::messages::{IkSolution, SerialBytes, bytes_as_text};
-use kokone_log::{LogError, Recorder, Topic};
+use kokone_log::messages::{IkSolution, RxBytes, SerialBytes, TxBytes, bytes_as_text};
+use kokone_log::{LogError, Recorder};
 use kokone_model::{ModelError, Side};
 use kokone_ssc32::transport::Direction;
 use kokone_ssc32::{Port, SpeedPolicy, Ssc32Error, Transport};
@@ -249,7 +249,7 @@ pub fn log_line<W: Write + Seek>(
     level: LogLevel,
     message: &str,
 ) -> Result<(), LogError> {
-    recorder.write(Topic::Log, time_ns, &Log::new(Time::from_nanos(time_ns), level, message))
+    recorder.write(time_ns, &Log::new(Time::from_nanos(time_ns), level, message))
 }
 
 pub(crate) fn duration_ns(d: Duration) -> u64 {
@@ -268,27 +268,24 @@ pub(crate) fn record_transfers<W: Write + Seek, P: Port>(
     let (mut tx, mut rx) = (0, 0);
     for event in tr.take_log() {
         let port_time = event.time.saturating_sub(port_epoch);
-        let (topic, direction) = match event.direction {
+        let t = base_time_ns + duration_ns(port_time);
+        let message = |direction: &str| SerialBytes {
+            port: port.clone(),
+            direction: direction.into(),
+            port_time_s: port_time.as_secs_f64(),
+            text: bytes_as_text(&event.bytes),
+            bytes: event.bytes.clone(),
+        };
+        match event.direction {
             Direction::Tx => {
                 tx += event.bytes.len() as u64;
-                (Topic::Ssc32Tx, "tx")
+                recorder.write(t, &TxBytes(message("tx")))?;
             }
             Direction::Rx => {
                 rx += event.bytes.len() as u64;
-                (Topic::Ssc32Rx, "rx")
+                recorder.write(t, &RxBytes(message("rx")))?;
             }
-        };
-        recorder.write(
-            topic,
-            base_time_ns + duration_ns(port_time),
-            &SerialBytes {
-                port: port.clone(),
-                direction: direction.into(),
-                port_time_s: port_time.as_secs_f64(),
-                text: bytes_as_text(&event.bytes),
-                bytes: event.bytes,
-            },
-        )?;
+        }
     }
     Ok((tx, rx))
 }

@@ -291,11 +291,10 @@ fn send_all<W: Write + Seek, P: Port>(
         }
         let sent_s = transport.port().now().saturating_sub(*epoch).as_secs_f64();
         transport.send(frame.command.ascii.as_bytes()).map_err(|error| PipelineError::Ssc32 { pose: index, error })?;
-        recorder.write(Topic::Ssc32Command, ns(due_s), &frame.command)?;
+        recorder.write(ns(due_s), &frame.command)?;
         let jitter_s = sent_s - due_s;
         jitters.add(jitter_s);
         recorder.write(
-            Topic::ReplayFrame,
             ns(sent_s),
             &ReplayFrame {
                 pose_index: index,

@@ -68,9 +68,9 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         let t = config.base_time_ns;
         match header {
             Header::Session(params) => {
-                recorder.write(Topic::RobotDescription, t, robot.description())?;
-                recorder.write(Topic::Calibration, t, calibration.file())?;
-                recorder.write(Topic::PlanParams, t, params)?;
+                recorder.write(t, robot.description())?;
+                recorder.write(t, &CalibrationMessage(calibration.file()))?;
+                recorder.write(t, params)?;
                 let urdf = kokone_model::urdf::urdf(robot);
                 recorder.attach("robot.urdf", "application/xml", t, urdf.as_bytes())?;
             }
@@ -171,12 +171,12 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             return Err(PipelineError::Interrupted { pose: pose.index });
         }
         let t = self.ns(start_s);
-        self.recorder.write(Topic::PlanTargets, t, &present::plan_target(pose, start_s))?;
+        self.recorder.write(t, &present::plan_target(pose, start_s))?;
         let joints = self.solve(pose, given, t, control)?;
         let (joint_states, tf, scene) = present::robot_messages(self.robot, pose, &joints, t);
-        self.recorder.write(Topic::JointStates, t, &joint_states)?;
-        self.recorder.write(Topic::Tf, t, &tf)?;
-        self.recorder.write(Topic::Scene, t, &scene)?;
+        self.recorder.write(t, &joint_states)?;
+        self.recorder.write(t, &tf)?;
+        self.recorder.write(t, &scene)?;
         let encoded = self.encode(pose, &joints, t)?;
         self.send(pose, &encoded, start_s, control)
     }
@@ -206,7 +206,7 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
                 self.summary.ga_converged += u32::from(solution.converged);
                 self.summary.ga_generations += u64::from(solution.generations);
             }
-            self.recorder.write(Topic::IkSolution, t, &solution)?;
+            self.recorder.write(t, &solution)?;
             self.summary.worst_position_error_m = self.summary.worst_position_error_m.max(solution.position_error_m);
             if !solution.converged && !self.config.send_unconverged {
                 let target = if let Solver::Ga(o) = &self.config.solver { o.target_fitness } else { 0.0 };
@@ -293,7 +293,7 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         let options = EncodeOptions { speed_policy: self.config.speed_policy, ..EncodeOptions::timed(pose.duration_s) };
         let encoded = kokone_ssc32::encode(self.calibration, &frame, &previous, &options)
             .map_err(|error| PipelineError::Ssc32 { pose: pose.index, error })?;
-        self.recorder.write(Topic::Ssc32Command, t, &command_message(pose.index, &encoded))?;
+        self.recorder.write(t, &command_message(pose.index, &encoded))?;
         self.previous = frame.iter().map(|(n, a)| (n.to_string(), *a)).collect();
         Ok(encoded)
     }
@@ -354,6 +354,16 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
     }
 }
 
+/// `/ssc32/calibration`: the calibration file (a type of `kokone-ssc32`, which the log crate
+/// does not know).
+#[derive(serde::Serialize)]
+#[serde(transparent)]
+struct CalibrationMessage<'a>(&'a kokone_ssc32::calibration::CalibrationFile);
+
+impl kokone_log::Message for CalibrationMessage<'_> {
+    const TOPIC: Topic = Topic::Calibration;
+}
+
 /// The `/ssc32/command` message of an encoded frame.
 fn command_message(pose_index: u32, encoded: &EncodedFrame) -> Ssc32Command {
     Ssc32Command {
@@ -399,7 +409,7 @@ impl<W: Write + Seek> Observer for GaRecorder<'_, W> {
             mean_fitness: r.mean_fitness,
             best_joints_rad: r.best_joints_rad,
         };
-        if let Err(e) = self.recorder.write(Topic::GaGeneration, self.time_ns, &msg) {
+        if let Err(e) = self.recorder.write(self.time_ns, &msg) {
             self.error = Some(e);
         }
     }

@@ -3,12 +3,10 @@
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use clap::Args;
+use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use kokone_ga::{GaOptions, NoObserver, positions};
+use kokone_ga::{GaOptions, NoObserver, RouletteWeight, positions};
 use kokone_model::Robot;
-
-use crate::kinematics::RouletteArg;
 
 /// Solves the 30 fixed positions × `--runs` runs, without and then with restarts, and prints the
 /// thesis' table (per position: mean, best, worst, standard deviation of the final fitness), the
@@ -174,4 +172,21 @@ fn table(title: &str, per_position: &[Vec<Solve>]) -> String {
         ms(walls[walls.len() - 1]),
     );
     s
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RouletteArg {
+    /// Weight 1/fitness.
+    Reciprocal,
+    /// Weight 1/(1 + fitness).
+    ReciprocalOnePlus,
+}
+
+impl From<RouletteArg> for RouletteWeight {
+    fn from(r: RouletteArg) -> Self {
+        match r {
+            RouletteArg::Reciprocal => RouletteWeight::Reciprocal,
+            RouletteArg::ReciprocalOnePlus => RouletteWeight::ReciprocalOnePlus,
+        }
+    }
 }

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use kokone_ga::{GaOptions, GaResult, GenerationReport, RouletteWeight};
+use kokone_ga::{GaOptions, GaResult, GenerationReport};
 use kokone_model::frames::{self, PoseJson};
 use kokone_model::{Leg, LegJoints, Robot, Side};
 use nalgebra::Isometry3;
@@ -171,23 +171,6 @@ pub fn fk(robot: &Robot, args: &FkArgs) -> anyhow::Result<ExitCode> {
         frames_in_hip,
         thesis_a_c_cm: a_c,
     })
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum RouletteArg {
-    /// Weight 1/fitness.
-    Reciprocal,
-    /// Weight 1/(1 + fitness).
-    ReciprocalOnePlus,
-}
-
-impl From<RouletteArg> for RouletteWeight {
-    fn from(r: RouletteArg) -> Self {
-        match r {
-            RouletteArg::Reciprocal => RouletteWeight::Reciprocal,
-            RouletteArg::ReciprocalOnePlus => RouletteWeight::ReciprocalOnePlus,
-        }
-    }
 }
 
 /// Inverse kinematics of one leg.
