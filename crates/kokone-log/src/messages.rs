@@ -6,34 +6,6 @@ use kokone_model::Side;
 use kokone_model::frames::PoseJson;
 use serde::{Deserialize, Serialize};
 
-/// `/plan/params` (`kokone.PlanParams`), once per recording.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PlanParams {
-    /// `walk` or `targets`.
-    pub source: String,
-    /// The walk's parameters, for a walk.
-    pub walk: Option<serde_json::Value>,
-    /// The targets file's name, for scripted motions.
-    pub targets_name: Option<String>,
-    /// The whole targets file, for scripted motions (so that `--from plan` can re-plan).
-    pub targets: Option<serde_json::Value>,
-    /// The number of keyframes, for scripted motions.
-    pub keyframes: Option<u32>,
-    /// Poses in the plan.
-    pub poses: u32,
-    /// `analytic` or `ga`.
-    pub solver: String,
-    /// The GA options, for the GA.
-    pub ga: Option<serde_json::Value>,
-    /// The smallest accepted stability margin.
-    pub min_margin_m: f64,
-    /// Where commands went (`emulator`, a device path, `none`).
-    pub port: String,
-    /// Whether frames of an unconverged GA solve may be sent.
-    pub send_unconverged: bool,
-}
-
 /// `/plan/targets` (`kokone.PlanTarget`), once per pose.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

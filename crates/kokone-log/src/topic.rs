@@ -19,7 +19,6 @@ macro_rules! on_topic {
 
 on_topic! {
     kokone_model::RobotDescription => RobotDescription,
-    crate::messages::PlanParams => PlanParams,
     crate::messages::PlanTarget => PlanTargets,
     crate::messages::GaGeneration => GaGeneration,
     crate::messages::IkSolution => IkSolution,

@@ -19,10 +19,12 @@
 use std::io::{Seek, Write};
 use std::time::Duration;
 
+mod params;
 mod present;
 pub mod replay;
 mod session;
 
+pub use params::{PlanParams, PlanSource, SolverName};
 pub use present::{plan_target, robot_messages};
 pub use session::{Header, Session};
 

@@ -10,16 +10,15 @@
 use std::io::{Seek, Write};
 use std::time::Duration;
 
-use kokone_ga::GaOptions;
-use kokone_gait::{PlannedPose, Stability, Support, TargetsFile, WalkParams};
+use kokone_gait::{PlannedPose, Stability, Support};
 use kokone_log::foxglove::LogLevel;
-use kokone_log::messages::{IkSolution, PlanParams, PlanTarget, ReplayFrame, Ssc32Command};
+use kokone_log::messages::{IkSolution, PlanTarget, ReplayFrame, Ssc32Command};
 use kokone_log::{Recorder, Recording, Topic};
 use kokone_model::{Robot, Side};
 use kokone_ssc32::{Calibration, MotionGuard, Port, Transport};
 use serde::Serialize;
 
-use crate::{Control, GivenIk, PipelineError, Solver, log_line};
+use crate::{Control, GivenIk, PipelineError, PlanParams, PlanSource, Solver, SolverName, log_line};
 
 /// One frame to re-send.
 #[derive(Debug, Clone, PartialEq)]
@@ -452,17 +451,11 @@ pub fn rerun_from(robot: &Robot, rec: &Recording, stage: Stage, choice: SolverCh
         .next()
         .ok_or(PipelineError::Missing { topic: "/plan/params", why: "they are the parameters of the run to repeat" })?;
     let params: PlanParams = params_msg.decode()?;
-    let recorded_ga: Option<GaOptions> = params
-        .ga
-        .clone()
-        .map(serde_json::from_value)
-        .transpose()
-        .map_err(|e| replan(format!("/plan/params has unreadable GA options: {e}")))?;
-    let analytic = choice.analytic.unwrap_or(params.solver == "analytic");
+    let analytic = choice.analytic.unwrap_or(params.solver == SolverName::Analytic);
     let solver = if analytic {
         Solver::Analytic
     } else {
-        let mut o = recorded_ga.unwrap_or_default();
+        let mut o = params.ga.unwrap_or_default();
         o.seed = choice.seed.unwrap_or(o.seed);
         o.population_size = choice.population.unwrap_or(o.population_size);
         o.max_generations = choice.max_generations.unwrap_or(o.max_generations);
@@ -471,37 +464,17 @@ pub fn rerun_from(robot: &Robot, rec: &Recording, stage: Stage, choice: SolverCh
         Solver::Ga(o)
     };
     let seed = if let Solver::Ga(o) = &solver { o.seed } else { choice.seed.unwrap_or(0) };
-    let plan = match stage {
-        Stage::Plan => match params.source.as_str() {
-            "walk" => {
-                let walk: WalkParams = params
-                    .walk
-                    .clone()
-                    .map(serde_json::from_value)
-                    .transpose()
-                    .map_err(|e| replan(format!("/plan/params has unreadable walk parameters: {e}")))?
-                    .ok_or_else(|| replan("/plan/params has no walk parameters".into()))?;
-                kokone_gait::plan_walk(robot, &walk)
-                    .map_err(|e| replan(format!("the recorded walk cannot be planned again: {e}")))?
-            }
-            "targets" => {
-                let file: TargetsFile = params
-                    .targets
-                    .clone()
-                    .map(serde_json::from_value)
-                    .transpose()
-                    .map_err(|e| replan(format!("/plan/params has an unreadable targets file: {e}")))?
-                    .ok_or_else(|| replan("/plan/params has no targets file".into()))?;
-                kokone_gait::plan_keyframes(robot, &file, params.min_margin_m)
-                    .map_err(|e| replan(format!("the recorded keyframes cannot be planned again: {e}")))?
-            }
-            other => {
-                return Err(replan(format!(
-                    "/plan/params has source {other:?}: only \"walk\" and \"targets\" can be planned again"
-                )));
-            }
-        },
-        Stage::Ik | Stage::Encode => plan_from(rec)?,
+    let plan = match (stage, params.source, &params.walk, &params.targets) {
+        (Stage::Plan, PlanSource::Walk, Some(walk), _) => kokone_gait::plan_walk(robot, walk)
+            .map_err(|e| replan(format!("the recorded walk cannot be planned again: {e}")))?,
+        (Stage::Plan, PlanSource::Targets, _, Some(file)) => {
+            kokone_gait::plan_keyframes(robot, file, params.min_margin_m.unwrap_or(f64::NEG_INFINITY))
+                .map_err(|e| replan(format!("the recorded keyframes cannot be planned again: {e}")))?
+        }
+        (Stage::Plan, source, ..) => {
+            return Err(replan(format!("/plan/params says {source:?} but holds no parameters of it")));
+        }
+        (Stage::Ik | Stage::Encode, ..) => plan_from(rec)?,
     };
     let given = match stage {
         Stage::Encode => Some(ik_from(rec, plan.len())?),

@@ -13,14 +13,14 @@ use std::time::Duration;
 use kokone_ga::{GaOptions, GenerationReport, Observer};
 use kokone_gait::PlannedPose;
 use kokone_log::foxglove::LogLevel;
-use kokone_log::messages::{CommandServo, GaGeneration, IkSolution, PlanParams, Ssc32Command};
+use kokone_log::messages::{CommandServo, GaGeneration, IkSolution, Ssc32Command};
 use kokone_log::{LogError, Recorder, Topic};
 use kokone_model::frames;
 use kokone_model::{LegJoints, Robot, Side};
 use kokone_ssc32::{Calibration, EncodeOptions, EncodedFrame, Port, Transport};
 
 use crate::replay::{self, Jitter, Schedule};
-use crate::{Control, GivenIk, PipelineError, SessionConfig, Solver, Summary, ga_seed, log_line, present};
+use crate::{Control, GivenIk, PipelineError, PlanParams, SessionConfig, Solver, Summary, ga_seed, log_line, present};
 
 /// What a recording says about itself before its first pose.
 #[derive(Debug, Clone, Copy)]

@@ -8,7 +8,7 @@ use kokone_log::{Recorder, Recording, Topic};
 use kokone_model::Robot;
 use kokone_pipeline::PipelineError;
 use kokone_pipeline::replay::{self, ReplayOptions, Schedule};
-use kokone_pipeline::{Header, NoControl, Session, SessionConfig};
+use kokone_pipeline::{Header, NoControl, PlanParams, Session, SessionConfig, Solver};
 use kokone_ssc32::calibration::CalibrationFile;
 use kokone_ssc32::emulator::PtyEmulator;
 use kokone_ssc32::transport::FlowControl;
@@ -18,19 +18,8 @@ fn walk_recording() -> Recording {
     let robot = Robot::kokone();
     let calibration = Calibration::kokone(robot.description()).unwrap();
     let plan = plan_walk(&robot, &WalkParams { cycles: 1, ..WalkParams::default() }).unwrap();
-    let params = kokone_log::messages::PlanParams {
-        source: "walk".into(),
-        walk: None,
-        targets_name: None,
-        targets: None,
-        keyframes: None,
-        poses: plan.len() as u32,
-        solver: "analytic".into(),
-        ga: None,
-        min_margin_m: 0.002,
-        port: "emulator".into(),
-        send_unconverged: false,
-    };
+    let walk = WalkParams { cycles: 1, ..WalkParams::default() };
+    let params = PlanParams::walk(walk, plan.len(), &Solver::Analytic, "emulator".into(), false);
     let t = Transport::new(EmulatedPort::new(), MotionGuard::new(&calibration));
     let header = Header::Session(&params);
     let out = Cursor::new(Vec::new());

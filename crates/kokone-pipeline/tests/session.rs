@@ -8,7 +8,7 @@ use kokone_gait::{PlannedPose, WalkParams, plan_walk};
 use kokone_log::messages::{IkSolution, PlanTarget, Ssc32Command};
 use kokone_log::{Recording, Topic};
 use kokone_model::{Robot, Side};
-use kokone_pipeline::{Header, NoControl, PipelineError, Session, SessionConfig, Solver};
+use kokone_pipeline::{Header, NoControl, PipelineError, PlanParams, Session, SessionConfig, Solver};
 use kokone_ssc32::{Calibration, EmulatedPort, MockPort, MotionGuard, Port, Ssc32Error, Transport};
 
 fn guard() -> MotionGuard {
@@ -23,20 +23,8 @@ fn setup() -> (Robot, Calibration, Vec<PlannedPose>) {
     (robot, calibration, plan)
 }
 
-fn params(plan: &[PlannedPose], solver: &Solver) -> kokone_log::messages::PlanParams {
-    kokone_log::messages::PlanParams {
-        source: "walk".into(),
-        walk: Some(serde_json::to_value(WalkParams::default()).unwrap()),
-        targets_name: None,
-        targets: None,
-        keyframes: None,
-        poses: plan.len() as u32,
-        solver: solver.name().into(),
-        ga: None,
-        min_margin_m: 0.002,
-        port: "emulator".into(),
-        send_unconverged: false,
-    }
+fn params(plan: &[PlannedPose], solver: &Solver) -> PlanParams {
+    PlanParams::walk(WalkParams::default(), plan.len(), solver, "emulator".into(), false)
 }
 
 /// Records a session into memory through `transport` (handed back after the session);

@@ -7,18 +7,18 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use kokone_log::messages::{PlanParams, Ssc32Command};
+use kokone_log::messages::Ssc32Command;
 use kokone_log::{Recording, Topic};
 use kokone_model::Robot;
 use kokone_pipeline::replay::{self, ReplayOptions, Schedule, Scheduled, SolverChoice, Stage};
-use kokone_pipeline::{Header, NoControl, PipelineError, Session, SessionConfig};
+use kokone_pipeline::{Header, NoControl, PipelineError, PlanParams, Session, SessionConfig};
 use kokone_ssc32::{Calibration, MotionGuard, Port as _, PortSpec};
 
 use crate::args::{OutArgs, PortArgs, SendArgs, SolverArg, SolverArgs};
 use crate::control::CliControl;
 use crate::io::{self, Files, Written};
 use crate::recording_file;
-use crate::session::{self, Setup};
+use crate::session::{self, Origin, Setup};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum StageArg {
@@ -219,7 +219,7 @@ fn rerun_stages(
     if args.dry_run {
         return dry_rerun(robot, calibration, &rerun.plan, &rerun.params, &setup);
     }
-    session::session(robot, calibration, &rerun.plan, rerun.params.clone(), &setup, files)
+    session::session(robot, calibration, &rerun.plan, Origin::Recorded(Box::new(rerun.params.clone())), &setup, files)
 }
 
 /// A dry re-run: the stages run into memory, with no port; their frames are printed.

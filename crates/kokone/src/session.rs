@@ -6,11 +6,10 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use kokone_gait::PlannedPose;
+use kokone_gait::{PlannedPose, TargetsFile, WalkParams};
 use kokone_log::Topic;
-use kokone_log::messages::PlanParams;
 use kokone_model::Robot;
-use kokone_pipeline::{GivenIk, Header, PipelineError, Session, SessionConfig, Solver, Summary};
+use kokone_pipeline::{GivenIk, Header, PipelineError, PlanParams, Session, SessionConfig, Solver, Summary};
 use kokone_ssc32::{Calibration, MotionGuard, Port as _, PortSpec, SpeedPolicy};
 
 use crate::args::SendArgs;
@@ -46,22 +45,33 @@ impl Setup<'_> {
     }
 }
 
+/// What a session's plan came from, for its `/plan/params`.
+#[derive(Debug, Clone)]
+pub enum Origin {
+    /// The thesis' walk with these parameters.
+    Walk(WalkParams),
+    /// A targets file, with the margin it was planned with (`None`: any).
+    Targets {
+        /// The file.
+        file: Box<TargetsFile>,
+        /// The smallest accepted margin.
+        min_margin_m: Option<f64>,
+    },
+    /// A recording's plan, re-run.
+    Recorded(Box<PlanParams>),
+}
+
 /// Records a session: checks the outputs, opens the port, writes the header, runs the plan,
 /// finishes the file (also after Ctrl-C, SIGTERM or a port error) and exports it if asked.
 pub fn session(
     robot: &Robot,
     calibration: &Calibration,
     plan: &[PlannedPose],
-    mut params: PlanParams,
+    origin: Origin,
     s: &Setup<'_>,
     mut files: Files,
 ) -> anyhow::Result<ExitCode> {
     let solver = s.solver;
-    params.solver = solver.name().into();
-    params.ga = match &solver {
-        Solver::Ga(o) => Some(serde_json::to_value(o)?),
-        Solver::Analytic => None,
-    };
     // Outputs first: nothing is opened or sent for a command that would overwrite its input.
     let out_path = s.out.clone().unwrap_or_else(|| recording_file::stamped_path(None, "kokone"));
     let out = files.output(&out_path, Written::AsItRuns)?;
@@ -70,10 +80,19 @@ pub fn session(
         Some(spec) => Some(kokone_ssc32::open(spec, MotionGuard::new(calibration))?),
         None => None,
     };
-    params.port = match (&s.port, &transport) {
+    let port = match (&s.port, &transport) {
         (Some(spec @ (PortSpec::Emulator | PortSpec::Mock)), _) => spec.describe(),
         (_, Some(t)) => t.port().name().to_string(),
         _ => "none".into(),
+    };
+    let send_unconverged = s.send.send_unconverged;
+    let params = match origin {
+        Origin::Walk(walk) => PlanParams::walk(walk, plan.len(), &solver, port, send_unconverged),
+        Origin::Targets { file, min_margin_m } => {
+            PlanParams::targets(*file, min_margin_m, plan.len(), &solver, port, send_unconverged)
+        }
+        // A re-run records what it re-ran with.
+        Origin::Recorded(recorded) => recorded.rerun_with(&solver, port, send_unconverged),
     };
     // Offline (virtual clock) recordings start at t = 0 so that they are reproducible; real-time
     // ones carry the wall clock.
@@ -82,7 +101,7 @@ pub fn session(
     let config = s.config(base_time_ns);
     let metadata = recording_file::metadata(BTreeMap::from([
         ("robot".to_string(), robot.description().name.clone()),
-        ("solver".to_string(), params.solver.clone()),
+        ("solver".to_string(), solver.name().to_string()),
         ("seed".to_string(), s.seed.to_string()),
         ("port".to_string(), params.port.clone()),
         ("parameters".to_string(), serde_json::to_string(&params)?),

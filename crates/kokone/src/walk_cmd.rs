@@ -7,14 +7,13 @@ use anyhow::Context;
 use clap::Args;
 use kokone_ga::GaOptions;
 use kokone_gait::{TargetsFile, WalkParams};
-use kokone_log::messages::PlanParams;
 use kokone_model::Robot;
 use kokone_pipeline::Solver;
 use kokone_ssc32::{Calibration, PortSpec};
 
 use crate::args::{DEFAULT_SEED, OutArgs, PortArgs, SendArgs, SolverArg, SolverArgs};
 use crate::io::{self, Files};
-use crate::session::{self, Setup};
+use crate::session::{self, Origin, Setup};
 
 /// Options every recorded session shares.
 #[derive(Debug, Clone, Args)]
@@ -90,20 +89,7 @@ pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files: Fi
         min_margin_m: s.min_margin_mm / 1000.0,
     };
     let plan = kokone_gait::plan_walk(robot, &params).context("the walk cannot be planned")?;
-    let plan_params = PlanParams {
-        source: "walk".into(),
-        walk: Some(serde_json::to_value(params)?),
-        targets_name: None,
-        targets: None,
-        keyframes: None,
-        poses: plan.len() as u32,
-        solver: String::new(),
-        ga: None,
-        min_margin_m: params.min_margin_m,
-        port: String::new(),
-        send_unconverged: s.send.send_unconverged,
-    };
-    session::session(robot, calibration, &plan, plan_params, &s.setup(), files)
+    session::session(robot, calibration, &plan, Origin::Walk(params), &s.setup(), files)
 }
 
 pub fn run(robot: &Robot, calibration: &Calibration, args: &RunArgs, files: Files) -> anyhow::Result<ExitCode> {
@@ -111,23 +97,11 @@ pub fn run(robot: &Robot, calibration: &Calibration, args: &RunArgs, files: File
     let text = io::read_text(&args.targets, "targets file")?;
     let file = TargetsFile::from_json_str(&text)
         .with_context(|| format!("{} is not a valid targets file", args.targets.display()))?;
-    let min_margin_m = if args.allow_unstable { f64::NEG_INFINITY } else { args.session.min_margin_mm / 1000.0 };
-    let plan = kokone_gait::plan_keyframes(robot, &file, min_margin_m)
+    let min_margin_m = (!args.allow_unstable).then_some(args.session.min_margin_mm / 1000.0);
+    let plan = kokone_gait::plan_keyframes(robot, &file, min_margin_m.unwrap_or(f64::NEG_INFINITY))
         .with_context(|| format!("{} cannot be run", args.targets.display()))?;
-    let plan_params = PlanParams {
-        source: "targets".into(),
-        walk: None,
-        targets_name: Some(file.name.clone()),
-        targets: Some(serde_json::to_value(&file)?),
-        keyframes: Some(file.keyframes.len() as u32),
-        poses: plan.len() as u32,
-        solver: String::new(),
-        ga: None,
-        min_margin_m: if min_margin_m.is_finite() { min_margin_m } else { -1.0e9 },
-        port: String::new(),
-        send_unconverged: args.session.send.send_unconverged,
-    };
-    session::session(robot, calibration, &plan, plan_params, &args.session.setup(), files)
+    let origin = Origin::Targets { file: Box::new(file), min_margin_m };
+    session::session(robot, calibration, &plan, origin, &args.session.setup(), files)
 }
 
 impl SessionArgs {
