@@ -12,38 +12,15 @@
 
 use kokone_model::{ModelError, Side};
 use nalgebra::Isometry3;
-use serde::{Deserialize, Serialize};
 
 pub mod stability;
 pub mod targets;
 pub mod walk;
 
+pub use kokone_model::frames::Support;
 pub use stability::{Stability, assess};
 pub use targets::{Keyframe, TargetsFile, plan_keyframes};
 pub use walk::{WalkParams, plan_walk};
-
-/// Which feet carry the robot.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Support {
-    /// Both feet on the ground.
-    Double,
-    /// Only the left foot.
-    Left,
-    /// Only the right foot.
-    Right,
-}
-
-impl Support {
-    /// The single foot carrying the robot, if only one does.
-    pub fn single(self) -> Option<Side> {
-        match self {
-            Support::Double => None,
-            Support::Left => Some(Side::Left),
-            Support::Right => Some(Side::Right),
-        }
-    }
-}
 
 /// One pose of a plan.
 #[derive(Debug, Clone, PartialEq)]

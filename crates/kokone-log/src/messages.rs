@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 
 use kokone_model::Side;
-use kokone_model::frames::PoseJson;
+use kokone_model::frames::{PoseJson, Support};
 use serde::{Deserialize, Serialize};
 
 /// `/plan/targets` (`kokone.PlanTarget`), once per pose.
@@ -14,8 +14,8 @@ pub struct PlanTarget {
     pub pose_index: u32,
     /// What the pose does.
     pub phase: String,
-    /// `double`, `left` or `right`.
-    pub support: String,
+    /// Which feet carry the robot.
+    pub support: Support,
     /// When the move to this pose starts, seconds from the session start.
     pub start_time_s: f64,
     /// How long it takes.

@@ -51,6 +51,39 @@ impl fmt::Display for Side {
     }
 }
 
+/// Which feet carry the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Support {
+    /// Both feet on the ground.
+    Double,
+    /// Only the left foot.
+    Left,
+    /// Only the right foot.
+    Right,
+}
+
+impl Support {
+    /// The single foot carrying the robot, if only one does.
+    pub fn single(self) -> Option<Side> {
+        match self {
+            Support::Double => None,
+            Support::Left => Some(Side::Left),
+            Support::Right => Some(Side::Right),
+        }
+    }
+}
+
+impl fmt::Display for Support {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Support::Double => "double",
+            Support::Left => "left",
+            Support::Right => "right",
+        })
+    }
+}
+
 impl std::str::FromStr for Side {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {

@@ -19,12 +19,7 @@ pub fn plan_target(pose: &PlannedPose, start_s: f64) -> PlanTarget {
     PlanTarget {
         pose_index: pose.index,
         phase: pose.phase.clone(),
-        support: match pose.support {
-            kokone_gait::Support::Double => "double",
-            kokone_gait::Support::Left => "left",
-            kokone_gait::Support::Right => "right",
-        }
-        .into(),
+        support: pose.support,
         start_time_s: start_s,
         duration_s: pose.duration_s,
         hip: PoseJson::from(&pose.world_from_hip),

@@ -10,7 +10,7 @@
 use std::io::{Seek, Write};
 use std::time::Duration;
 
-use kokone_gait::{PlannedPose, Stability, Support};
+use kokone_gait::{PlannedPose, Stability};
 use kokone_log::foxglove::LogLevel;
 use kokone_log::messages::{IkSolution, PlanTarget, ReplayFrame, Ssc32Command};
 use kokone_log::{Recorder, Recording, Topic};
@@ -336,12 +336,6 @@ pub fn plan_from(rec: &Recording) -> Result<Vec<PlannedPose>, PipelineError> {
     for m in rec.on(Topic::PlanTargets) {
         let t: PlanTarget = m.decode()?;
         let bad = |problem: &str| PipelineError::Inconsistent { pose_index: t.pose_index, problem: problem.into() };
-        let support = match t.support.as_str() {
-            "double" => Support::Double,
-            "left" => Support::Left,
-            "right" => Support::Right,
-            _ => return Err(bad("unknown support")),
-        };
         let pose = |p: &kokone_model::frames::PoseJson| p.to_isometry().ok_or_else(|| bad("a zero quaternion"));
         if t.pose_index as usize != plan.len() {
             return Err(bad("poses are not numbered 0, 1, 2, …"));
@@ -349,7 +343,7 @@ pub fn plan_from(rec: &Recording) -> Result<Vec<PlannedPose>, PipelineError> {
         plan.push(PlannedPose {
             index: t.pose_index,
             phase: t.phase.clone(),
-            support,
+            support: t.support,
             duration_s: t.duration_s,
             world_from_hip: pose(&t.hip)?,
             world_from_right_foot: pose(&t.right_foot)?,

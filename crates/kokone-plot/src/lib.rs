@@ -84,7 +84,7 @@ fn footprints(targets: &[PlanTarget]) -> Result<String, PlotError> {
             if let Some(&first) = ring.first() {
                 ring.push(first);
             }
-            let style = if t.support == "double" { green.mix(0.15) } else { green.mix(0.6) };
+            let style = if t.support.single().is_none() { green.mix(0.15) } else { green.mix(0.6) };
             chart.draw_series(std::iter::once(PathElement::new(ring, style))).map_err(draw_error(P))?;
         }
         let com: Vec<(f64, f64)> = targets.iter().map(|t| (mm(t.com_world_m[0]), mm(t.com_world_m[1]))).collect();
