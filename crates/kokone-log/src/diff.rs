@@ -60,6 +60,39 @@ impl DiffReport {
     pub fn equal(&self) -> bool {
         self.channels.iter().all(|c| c.differing == 0)
     }
+
+    /// The report as text: a line per channel and its first divergence, `a` and `b` naming the
+    /// recordings.
+    pub fn text(&self, a: &str, b: &str) -> String {
+        let differing = self.channels.iter().filter(|c| c.differing > 0).count();
+        let verdict = if self.equal() { "equal" } else { "DIFFERENT" };
+        let mut text = format!(
+            "{a} vs {b}: {verdict} ({} channels, {differing} differ; floats within {})\n",
+            self.channels.len(),
+            self.tolerance
+        );
+        for c in &self.channels {
+            let state = if c.differing == 0 { "equal".to_string() } else { format!("{} differ", c.differing) };
+            text += &format!("  {:<22} {:>7} vs {:<7} {state}\n", c.topic, c.a_messages, c.b_messages);
+            if c.not_json > 0 {
+                text += &format!("    {} payloads are not JSON: compared byte for byte\n", c.not_json);
+            }
+            if let Some(d) = &c.first {
+                text += &format!("    first divergence: message {} at {:?}: {} vs {}\n", d.index, d.path, d.a, d.b);
+                text += &format!("      a: {}\n      b: {}\n", shorten(&d.a_message), shorten(&d.b_message));
+            }
+        }
+        text
+    }
+}
+
+/// A JSON value in at most 240 characters.
+fn shorten(v: &Value) -> String {
+    let s = v.to_string();
+    match s.char_indices().nth(240) {
+        Some((i, _)) => format!("{}…", &s[..i]),
+        None => s,
+    }
 }
 
 /// A message's payload: JSON, or the raw bytes of one that does not parse.

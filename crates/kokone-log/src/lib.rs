@@ -10,7 +10,7 @@
 //!   came after the last flush), generic over any `Write + Seek`.
 //! - [`reader`]: reads every complete message of a whole, truncated or damaged recording.
 //! - [`diff`]: compares two recordings channel by channel; [`recover`]: rewrites what a damaged
-//!   recording still holds into a valid, indexed file.
+//!   recording still holds into a valid, indexed file; [`summary`]: what a recording holds.
 //!
 //! No files are opened here: the binary hands the recorder its output.
 
@@ -21,6 +21,7 @@ pub mod messages;
 pub mod reader;
 pub mod recorder;
 pub mod recover;
+pub mod summary;
 pub mod topic;
 
 pub use error::LogError;

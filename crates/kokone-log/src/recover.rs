@@ -33,6 +33,29 @@ pub struct RecoverReport {
 }
 
 impl RecoverReport {
+    /// The report as text: what `broken` gave into `out`, and where the damage was.
+    pub fn text(&self, broken: &str, out: &str) -> String {
+        let mut text = format!(
+            "{broken}: recovered {} messages on {} channels, {} metadata, {} attachments into {out}",
+            self.messages, self.channels, self.metadata, self.attachments
+        );
+        text += &if self.source_complete {
+            " (the file was complete)".to_string()
+        } else if !self.lost_some {
+            " (nothing lost: the file ended at a record boundary or the damage is after the data)".to_string()
+        } else {
+            let lost =
+                self.messages_lost.map_or("an unknown number of messages".to_string(), |n| format!("{n} messages"));
+            let n = self.damage.len();
+            format!("; lost {lost} in {n} damaged stretch{}", if n == 1 { "" } else { "es" })
+        };
+        text.push('\n');
+        for d in self.damage.iter().filter(|d| d.messages_lost != Some(0)) {
+            text += &format!("  damaged: {d}\n");
+        }
+        text
+    }
+
     /// `mcap recover`'s exit codes: 0 all recovered, 3 some lost, 1 nothing recovered.
     pub fn exit_code(&self) -> u8 {
         match (self.lost_some, self.messages) {

@@ -22,6 +22,7 @@ mod error;
 pub mod frames;
 pub mod ik;
 mod num;
+pub mod report;
 mod robot;
 pub mod urdf;
 

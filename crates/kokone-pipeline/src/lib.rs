@@ -26,7 +26,7 @@ mod session;
 
 pub use params::{PlanParams, PlanSource, SolverName};
 pub use present::{plan_target, robot_messages};
-pub use session::{Header, Session};
+pub use session::{DryRun, Header, Session, dry_run};
 
 use kokone_ga::{GaOptions, GenerationReport};
 use kokone_gait::PlannedPose;
@@ -237,6 +237,34 @@ pub struct Summary {
     pub rx_bytes: u64,
     /// Session time at the end, seconds.
     pub duration_s: f64,
+}
+
+impl Summary {
+    /// The summary as lines of text: poses, stability, IK, SSC-32 traffic.
+    pub fn text(&self, plan: &[PlannedPose]) -> String {
+        let singles = plan.iter().filter(|p| p.support.single().is_some()).count();
+        let mut text = format!(
+            "poses: {} ({singles} in single support), {:.1} s\nstability margin: min {:.1} mm\n",
+            self.poses_done,
+            self.duration_s,
+            self.min_margin_m * 1000.0
+        );
+        text += &if self.ga_solves > 0 {
+            format!(
+                "GA: {}/{} solves converged, {} generations in all, worst foot error {:.3} mm\n",
+                self.ga_converged,
+                self.ga_solves,
+                self.ga_generations,
+                self.worst_position_error_m * 1000.0
+            )
+        } else {
+            format!("closed-form IK: worst foot error {:.2e} m\n", self.worst_position_error_m)
+        };
+        text + &format!(
+            "SSC-32: {} frames, {} bytes sent, {} received\n",
+            self.frames_sent, self.tx_bytes, self.rx_bytes
+        )
+    }
 }
 
 /// The per-pose-and-leg GA seed: stable, distinct for every pose and leg.

@@ -186,6 +186,19 @@ pub struct Jitter {
     pub max_s: f64,
 }
 
+impl std::fmt::Display for Jitter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let ms = |s: f64| s * 1e3;
+        write!(
+            f,
+            "send-time jitter median {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+            ms(self.median_s),
+            ms(self.p99_s),
+            ms(self.max_s)
+        )
+    }
+}
+
 /// Collects |sent − due| in bounded memory (1 µs resolution, 3 significant digits).
 #[derive(Debug, Clone)]
 pub struct JitterStats {
@@ -315,18 +328,7 @@ fn send_all<W: Write + Seek, P: Port>(
     }
     let stats = jitters.summary();
     let end_s = transport.port().now().saturating_sub(*epoch).as_secs_f64();
-    log_line(
-        recorder,
-        ns(end_s),
-        LogLevel::Info,
-        &format!(
-            "replay done: {} frames, send-time jitter median {:.3} ms, p99 {:.3} ms, max {:.3} ms",
-            stats.frames,
-            stats.median_s * 1e3,
-            stats.p99_s * 1e3,
-            stats.max_s * 1e3
-        ),
-    )?;
+    log_line(recorder, ns(end_s), LogLevel::Info, &format!("replay done: {} frames, {stats}", stats.frames))?;
     Ok(stats)
 }
 

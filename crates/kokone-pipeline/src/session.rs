@@ -354,6 +354,40 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
     }
 }
 
+/// What a dry run would have sent, and how it ended.
+#[derive(Debug)]
+pub struct DryRun {
+    /// Every frame: its start on the plan's schedule (seconds) and its command.
+    pub frames: Vec<(f64, Ssc32Command)>,
+    /// How the session ended (a stage that refused stops it).
+    pub result: Result<Summary, PipelineError>,
+}
+
+/// A dry run: the session in memory with no port.
+pub fn dry_run(
+    robot: &Robot,
+    calibration: &Calibration,
+    config: SessionConfig,
+    params: &PlanParams,
+    plan: &[PlannedPose],
+    given: Option<&[GivenIk]>,
+) -> Result<DryRun, PipelineError> {
+    let out = std::io::Cursor::new(Vec::new());
+    let header = Header::Session(params);
+    let mut session =
+        Session::<_, Box<dyn Port>>::start(robot, calibration, config, header, out, &BTreeMap::new(), None)?;
+    let result = session.run(plan, given, &mut crate::NoControl);
+    let (out, _) = session.finish()?;
+    let rec = kokone_log::read(out.get_ref())?;
+    let mut frames = Vec::new();
+    let mut start_s = 0.0;
+    for (m, pose) in rec.on(Topic::Ssc32Command).zip(plan) {
+        frames.push((start_s, m.decode::<Ssc32Command>()?));
+        start_s += pose.duration_s;
+    }
+    Ok(DryRun { frames, result })
+}
+
 /// `/ssc32/calibration`: the calibration file (a type of `kokone-ssc32`, which the log crate
 /// does not know).
 #[derive(serde::Serialize)]

@@ -4,7 +4,6 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use clap::{Args, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
 use kokone_ga::{GaOptions, NoObserver, RouletteWeight, positions};
 use kokone_model::Robot;
 
@@ -60,8 +59,7 @@ pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
         &[("without restarts", 0), ("with restarts (5)", 5)]
     };
     let total = positions.len() as u64 * u64::from(args.runs) * variants.len() as u64;
-    let bar = if args.progress { ProgressBar::new(total) } else { ProgressBar::hidden() };
-    bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} solves, {elapsed} (eta {eta})")?);
+    let bar = crate::control::bar(total, "{bar:40} {pos}/{len} solves, {elapsed} (eta {eta})", args.progress);
     let mut out = String::new();
     out += &format!(
         "GA experiment: {} positions × {} runs, population {}, roulette {:?}, p_c {}, p_m {}, target {}, {} generations max\n\n",

@@ -38,6 +38,13 @@ pub fn wait_for_stop(limit: Option<Duration>) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A progress bar on stderr with `template` (indicatif's), shown on a terminal or when asked.
+pub fn bar(total: u64, template: &str, show: bool) -> ProgressBar {
+    let bar = if show || std::io::stderr().is_terminal() { ProgressBar::new(total) } else { ProgressBar::hidden() };
+    bar.set_style(ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar()));
+    bar
+}
+
 /// A session's control: stops on Ctrl-C/SIGTERM (and, for replays with a terminal on stdin,
 /// on q; space pauses); shows progress on a terminal or when asked.
 pub struct CliControl {
@@ -51,17 +58,18 @@ impl CliControl {
     /// A control with a progress bar over `total` poses or frames.
     pub fn new(total: u64, unit: &str, progress: bool, keyboard: bool) -> anyhow::Result<CliControl> {
         let stop = stop_flag()?;
-        let show = progress || std::io::stderr().is_terminal();
-        let bar = if show { ProgressBar::new(total) } else { ProgressBar::hidden() };
-        bar.set_style(
-            ProgressStyle::with_template(&format!("{{bar:30}} {{pos}}/{{len}} {unit} {{msg}}"))
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
+        let bar = bar(total, &format!("{{bar:30}} {{pos}}/{{len}} {unit} {{msg}}"), progress);
         let keys = keyboard && std::io::stdin().is_terminal() && crossterm::terminal::enable_raw_mode().is_ok();
         if keys {
             io::info("space pauses and resumes, q stops");
         }
         Ok(CliControl { stop, bar, keys, paused: false })
+    }
+
+    /// One GA generation done (a solve's own progress, as `ik` shows it).
+    pub fn generation_done(&mut self, r: &GenerationReport) {
+        self.generation(r);
+        self.bar.inc(1);
     }
 
     fn poll_keys(&mut self) {

@@ -70,65 +70,36 @@ pub fn error(message: &str) {
     note(&format!("error: {message}"));
 }
 
-/// What a file is; how large one may plausibly be.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum InputKind {
-    /// A JSON document: robot description, calibration, targets file.
-    Json(&'static str),
-    /// An MCAP recording.
-    Recording,
-}
+/// The largest JSON document (robot description, calibration, targets file) read.
+const JSON_MAX_BYTES: u64 = 16 << 20;
+/// The largest recording read.
+const RECORDING_MAX_BYTES: u64 = 4 << 30;
 
-impl InputKind {
-    fn max_bytes(self) -> u64 {
-        match self {
-            InputKind::Json(_) => 16 << 20,
-            InputKind::Recording => 4 << 30,
-        }
-    }
-
-    fn name(self) -> &'static str {
-        match self {
-            InputKind::Json(what) => what,
-            InputKind::Recording => "recording",
-        }
-    }
-}
-
-/// Reads an input file: a regular file no larger than its kind allows.
-pub fn read_input(path: &Path, kind: InputKind) -> anyhow::Result<Vec<u8>> {
-    let what = kind.name();
-    // "cannot read calibration c.json", "cannot read walk.mcap".
-    let cannot = || match kind {
-        InputKind::Json(what) => format!("cannot read {what} {}", path.display()),
-        InputKind::Recording => format!("cannot read {}", path.display()),
-    };
+/// Reads `path` (`name` in messages): a regular file of at most `limit` bytes, even if it grows
+/// while it is read.
+fn read_input(path: &Path, name: &str, limit: u64) -> anyhow::Result<Vec<u8>> {
+    let cannot = || format!("cannot read {name}");
     let meta = std::fs::metadata(path).with_context(cannot)?;
     if !meta.is_file() {
-        anyhow::bail!("{what} {} is not a regular file; pass a file", path.display());
+        anyhow::bail!("{name} is not a regular file; pass a file");
     }
-    let limit = kind.max_bytes();
     if meta.len() > limit {
         anyhow::bail!(
-            "{what} {} is {} bytes, more than the {} bytes a {what} may be; is it the right file?",
-            path.display(),
-            meta.len(),
-            limit
+            "{name} is {} bytes, more than the {limit} bytes such a file may be; is it the right file?",
+            meta.len()
         );
     }
-    let file = File::open(path).with_context(cannot)?;
     let mut bytes = Vec::new();
-    // The file may grow while it is read: never more than the limit.
-    file.take(limit + 1).read_to_end(&mut bytes).with_context(cannot)?;
+    File::open(path).with_context(cannot)?.take(limit + 1).read_to_end(&mut bytes).with_context(cannot)?;
     if bytes.len() as u64 > limit {
-        anyhow::bail!("{what} {} grew past {limit} bytes while it was read", path.display());
+        anyhow::bail!("{name} grew past {limit} bytes while it was read");
     }
     Ok(bytes)
 }
 
 /// Reads a JSON input as text (UTF-8, a leading byte-order mark dropped).
 pub fn read_text(path: &Path, what: &'static str) -> anyhow::Result<String> {
-    let bytes = read_input(path, InputKind::Json(what))?;
+    let bytes = read_input(path, &format!("{what} {}", path.display()), JSON_MAX_BYTES)?;
     let text = String::from_utf8(bytes).map_err(|e| {
         anyhow::anyhow!("{what} {} is not UTF-8 text (byte {})", path.display(), e.utf8_error().valid_up_to())
     })?;
@@ -137,7 +108,7 @@ pub fn read_text(path: &Path, what: &'static str) -> anyhow::Result<String> {
 
 /// Reads a recording; warns when it is damaged or unfinished (every reader of a file does).
 pub fn read_recording(path: &Path) -> anyhow::Result<Recording> {
-    let bytes = read_input(path, InputKind::Recording)?;
+    let bytes = read_input(path, &path.display().to_string(), RECORDING_MAX_BYTES)?;
     let rec = kokone_log::read(&bytes).with_context(|| format!("{} is not a readable recording", path.display()))?;
     if let Some(problem) = rec.problem() {
         warn(&format!(

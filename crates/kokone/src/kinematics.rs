@@ -5,14 +5,14 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
 use kokone_ga::{GaOptions, GaResult, GenerationReport};
-use kokone_model::frames::{self, PoseJson};
-use kokone_model::{Leg, LegJoints, Robot, Side};
-use nalgebra::Isometry3;
+use kokone_model::frames;
+use kokone_model::report::{FkReport, JointReport, PoseReport};
+use kokone_model::{LegJoints, Robot, Side};
 use serde::Serialize;
 
 use crate::args::{SolverArg, SolverArgs};
+use crate::control::CliControl;
 use crate::io;
 use crate::pose_arg::{JointsDegArg, PoseArg};
 
@@ -71,106 +71,10 @@ pub struct FkArgs {
     hip_in_world: Option<PoseArg>,
 }
 
-#[derive(Debug, Serialize)]
-struct JointJson {
-    name: String,
-    angle_rad: f64,
-    angle_deg: f64,
-}
-
-#[derive(Debug, Serialize)]
-struct FrameJson {
-    name: String,
-    parent: &'static str,
-    #[serde(flatten)]
-    pose: PoseOut,
-}
-
-#[derive(Debug, Serialize)]
-struct PoseOut {
-    #[serde(flatten)]
-    pose: PoseJson,
-    rpy_deg: [f64; 3],
-}
-
-impl From<&Isometry3<f64>> for PoseOut {
-    fn from(pose: &Isometry3<f64>) -> Self {
-        let (r, p, y) = pose.rotation.euler_angles();
-        PoseOut { pose: pose.into(), rpy_deg: [r.to_degrees(), p.to_degrees(), y.to_degrees()] }
-    }
-}
-
-#[derive(Debug, Serialize)]
-struct FkOut {
-    leg: Side,
-    joints: Vec<JointJson>,
-    /// Names of the joints outside their range (FK is computed anyway).
-    out_of_range: Vec<String>,
-    foot_in_hip: PoseOut,
-    world_from_hip: PoseOut,
-    foot_in_world: PoseOut,
-    frames_in_hip: Vec<FrameJson>,
-    /// The thesis' A_CD (right) or A_CI (left): DH frame 6 in the hip DH frame, centimetres.
-    thesis_a_c_cm: [[f64; 4]; 4],
-}
-
-fn joints_json(leg: &Leg, q: &LegJoints) -> Vec<JointJson> {
-    leg.joints
-        .iter()
-        .zip(q)
-        .map(|(j, &angle_rad)| JointJson { name: j.name.clone(), angle_rad, angle_deg: angle_rad.to_degrees() })
-        .collect()
-}
-
 pub fn fk(robot: &Robot, args: &FkArgs) -> anyhow::Result<ExitCode> {
-    let side = Side::from(args.leg);
-    let leg = robot.leg(side);
     let q: LegJoints = args.joints_deg.0.map(f64::to_radians);
     let world_from_hip = args.hip_in_world.map_or_else(|| robot.standing_world_from_hip(), |p| p.0);
-    let leg_frames = leg.frames(&q);
-    let mut frames_in_hip = vec![FrameJson {
-        name: frames::leg_base_frame(side),
-        parent: frames::HIP,
-        pose: (&leg_frames.hip_from_base).into(),
-    }];
-    for (i, link) in leg_frames.hip_from_links.iter().enumerate() {
-        frames_in_hip.push(FrameJson {
-            name: frames::leg_link_frame(side, i + 1),
-            parent: frames::HIP,
-            pose: link.into(),
-        });
-    }
-    frames_in_hip.push(FrameJson {
-        name: frames::foot_frame(side),
-        parent: frames::HIP,
-        pose: (&leg_frames.hip_from_foot).into(),
-    });
-    let (r, p) = leg.foot_in_hip_dh(&q);
-    let mut a_c = [[0.0; 4]; 4];
-    for (row, out) in a_c.iter_mut().enumerate().take(3) {
-        for (col, v) in out.iter_mut().enumerate().take(3) {
-            *v = r[(row, col)];
-        }
-        out[3] = p[row] * 100.0;
-    }
-    a_c[3][3] = 1.0;
-    let hip_from_foot = leg.hip_from_foot(&q);
-    io::print_json(&FkOut {
-        leg: side,
-        joints: joints_json(leg, &q),
-        out_of_range: leg
-            .joints
-            .iter()
-            .zip(&q)
-            .filter(|(j, a)| !j.contains(**a))
-            .map(|(j, _)| j.name.clone())
-            .collect(),
-        foot_in_hip: (&hip_from_foot).into(),
-        world_from_hip: (&world_from_hip).into(),
-        foot_in_world: (&(world_from_hip * hip_from_foot)).into(),
-        frames_in_hip,
-        thesis_a_c_cm: a_c,
-    })
+    io::print_json(&FkReport::of(robot, Side::from(args.leg), &q, &world_from_hip))
 }
 
 /// Inverse kinematics of one leg.
@@ -210,8 +114,8 @@ pub struct IkArgs {
 struct IkOut {
     leg: Side,
     solver: SolverArg,
-    foot_in_hip: PoseOut,
-    joints: Vec<JointJson>,
+    foot_in_hip: PoseReport,
+    joints: Vec<JointReport>,
     joints_deg: [f64; 6],
     /// Every in-range solution, degrees (closed form only).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -239,19 +143,20 @@ pub fn ik(robot: &Robot, args: &IkArgs) -> anyhow::Result<ExitCode> {
     let solver = args.solver.solver_or(SolverArg::Analytic);
     let (q, all_solutions_deg, ga) = match solver {
         SolverArg::Analytic => {
-            let solutions = leg
-                .ik_all(&hip_from_foot)
-                .with_context(|| format!("no {side}-leg solution for the foot at {}", describe(&hip_from_foot)))?;
+            let solutions = leg.ik_all(&hip_from_foot).with_context(|| {
+                format!("no {side}-leg solution for the foot at {} in the hip frame", PoseReport::from(&hip_from_foot))
+            })?;
             let q = solutions.nearest(&reference).context("the solver returned no solution")?;
             (q, Some(solutions.as_slice().iter().map(|s| s.map(f64::to_degrees)).collect()), None)
         }
         SolverArg::Ga => {
             let options = args.solver.ga_options(GaOptions::default());
             options.validate()?;
-            let progress = GaProgress::new(args.solver.progress, &options);
-            let mut observer = |r: &GenerationReport| progress.update(r);
+            let total = u64::from(options.max_generations) * u64::from(options.max_restarts + 1);
+            let mut progress = CliControl::new(total, "generations", args.solver.progress, false)?;
+            let mut observer = |r: &GenerationReport| progress.generation_done(r);
             let result = kokone_ga::solve(leg, &hip_from_foot, 0, &options, &mut observer)?;
-            progress.finish();
+            drop(progress);
             (result.joints_rad, None, Some(result))
         }
     };
@@ -269,7 +174,7 @@ pub fn ik(robot: &Robot, args: &IkArgs) -> anyhow::Result<ExitCode> {
         leg: side,
         solver,
         foot_in_hip: (&hip_from_foot).into(),
-        joints: joints_json(leg, &q),
+        joints: JointReport::of(leg, &q),
         joints_deg: q.map(f64::to_degrees),
         all_solutions_deg,
         ga,
@@ -284,46 +189,4 @@ pub fn ik(robot: &Robot, args: &IkArgs) -> anyhow::Result<ExitCode> {
         }
         None => Ok(ExitCode::SUCCESS),
     }
-}
-
-/// A progress bar over the GA's generations (hidden unless asked for).
-pub struct GaProgress {
-    bar: ProgressBar,
-}
-
-impl GaProgress {
-    pub fn new(show: bool, options: &GaOptions) -> Self {
-        let total = u64::from(options.max_generations) * u64::from(options.max_restarts + 1);
-        let bar = if show { ProgressBar::new(total) } else { ProgressBar::hidden() };
-        bar.set_style(
-            ProgressStyle::with_template("GA {bar:30} {pos}/{len} generations {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        GaProgress { bar }
-    }
-
-    pub fn update(&self, r: &GenerationReport) {
-        if r.generation.is_multiple_of(64) {
-            self.bar.set_message(format!("leg {} restart {} best {:.6}", r.leg, r.restart, r.best_fitness));
-        }
-        self.bar.inc(1);
-    }
-
-    pub fn finish(&self) {
-        self.bar.finish_and_clear();
-    }
-}
-
-fn describe(pose: &Isometry3<f64>) -> String {
-    let t = pose.translation.vector;
-    let (r, p, y) = pose.rotation.euler_angles();
-    format!(
-        "({:.4}, {:.4}, {:.4}) m, roll/pitch/yaw ({:.1}, {:.1}, {:.1})° in the hip frame",
-        t.x,
-        t.y,
-        t.z,
-        r.to_degrees(),
-        p.to_degrees(),
-        y.to_degrees()
-    )
 }

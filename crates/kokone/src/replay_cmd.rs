@@ -1,17 +1,16 @@
 //! `kokone replay`: re-send a recording's frames, or re-run its stages from a recorded one.
 
 use std::collections::BTreeMap;
-use std::io::Cursor;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
+use kokone_log::Recording;
 use kokone_log::messages::Ssc32Command;
-use kokone_log::{Recording, Topic};
 use kokone_model::Robot;
 use kokone_pipeline::replay::{self, ReplayOptions, Schedule, Scheduled, SolverChoice, Stage};
-use kokone_pipeline::{Header, NoControl, PipelineError, PlanParams, Session, SessionConfig};
+use kokone_pipeline::{Header, PlanParams, Session, SessionConfig};
 use kokone_ssc32::{Calibration, MotionGuard, Port as _, PortSpec};
 
 use crate::args::{OutArgs, PortArgs, SendArgs, SolverArg, SolverArgs};
@@ -159,28 +158,10 @@ fn resend(
     drop(control);
     session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
     out.commit()?;
-    match result {
-        Ok(j) => {
-            io::print(&format!(
-                "replayed {} frames of {} into {}\nsend-time jitter: median {:.3} ms, p99 {:.3} ms, max {:.3} ms\n",
-                j.frames,
-                args.file.display(),
-                out_path.display(),
-                j.median_s * 1e3,
-                j.p99_s * 1e3,
-                j.max_s * 1e3
-            ))?;
-            Ok(ExitCode::SUCCESS)
-        }
-        Err(PipelineError::Interrupted { pose }) => {
-            io::warn(&format!("stopped at pose {pose}; {} holds what was sent", out_path.display()));
-            Ok(ExitCode::from(130))
-        }
-        Err(e) => {
-            Err(anyhow::Error::new(e)
-                .context(format!("the replay stopped; {} holds what was sent", out_path.display())))
-        }
-    }
+    let file = args.file.display();
+    session::ended(result, &out_path, |j| {
+        io::print(&format!("replayed {} frames of {file} into {}\n{j}\n", j.frames, out_path.display()))
+    })
 }
 
 /// `--from plan|ik|encode`: the stages from the chosen one, with today's code and options.
@@ -230,27 +211,11 @@ fn dry_rerun(
     params: &PlanParams,
     setup: &Setup<'_>,
 ) -> anyhow::Result<ExitCode> {
-    let mut session = Session::<_, Box<dyn kokone_ssc32::Port>>::start(
-        robot,
-        calibration,
-        setup.config(0),
-        Header::Session(params),
-        Cursor::new(Vec::new()),
-        &BTreeMap::new(),
-        None,
-    )?;
-    let result = session.run(plan, setup.given, &mut NoControl);
-    let (out, _) = session.finish()?;
-    let rec = kokone_log::read(out.get_ref())?;
-    let mut lines = Vec::new();
-    let mut start_s = 0.0;
-    for (m, pose) in rec.on(Topic::Ssc32Command).zip(plan) {
-        let c: Ssc32Command = m.decode()?;
-        lines.push(format!("{start_s:10.4} s  pose {:3}  {}", c.pose_index, c.ascii.trim_end()));
-        start_s += pose.duration_s;
-    }
-    io::print_lines(lines.iter().cloned())?;
+    let kokone_pipeline::DryRun { frames, result } =
+        kokone_pipeline::dry_run(robot, calibration, setup.config(0), params, plan, setup.given)?;
+    let line = |(t, c): &(f64, Ssc32Command)| format!("{t:10.4} s  pose {:3}  {}", c.pose_index, c.ascii.trim_end());
+    io::print_lines(frames.iter().map(line))?;
     result.context("the re-run stopped; nothing was sent or written")?;
-    io::print(&format!("dry run: {} frames would be sent; nothing was sent or written\n", lines.len()))?;
+    io::print(&format!("dry run: {} frames would be sent; nothing was sent or written\n", frames.len()))?;
     Ok(ExitCode::SUCCESS)
 }

@@ -118,17 +118,25 @@ pub fn session(
     if let Some(rrd) = rrd {
         crate::export::rerun_file(&out_path, rrd)?;
     }
+    ended(result, &out_path, |summary| print_summary(&out_path, plan, &summary, &counts))
+}
+
+/// How a session or replay that wrote `out` ended: its report printed (exit 0), stopped on
+/// request (exit 130), or an error that says the file holds what was recorded.
+pub fn ended<T>(
+    result: Result<T, PipelineError>,
+    out: &Path,
+    report: impl FnOnce(T) -> anyhow::Result<()>,
+) -> anyhow::Result<ExitCode> {
     match result {
-        Ok(summary) => {
-            print_summary(&out_path, plan, &summary, &counts)?;
-            Ok(ExitCode::SUCCESS)
-        }
+        Ok(done) => report(done).map(|()| ExitCode::SUCCESS),
         Err(PipelineError::Interrupted { pose }) => {
-            io::warn(&format!("interrupted at pose {pose}; {} holds everything recorded before", out_path.display()));
+            io::warn(&format!("interrupted at pose {pose}; {} holds everything recorded before", out.display()));
             Ok(ExitCode::from(130))
         }
-        Err(e) => Err(anyhow::Error::new(e)
-            .context(format!("the session stopped; {} holds everything recorded before", out_path.display()))),
+        Err(e) => {
+            Err(anyhow::Error::new(e).context(format!("stopped; {} holds everything recorded before", out.display())))
+        }
     }
 }
 
@@ -138,31 +146,12 @@ fn print_summary(
     summary: &Summary,
     counts: &BTreeMap<Topic, u64>,
 ) -> anyhow::Result<()> {
-    let singles = plan.iter().filter(|p| p.support != kokone_gait::Support::Double).count();
-    let mut text = format!(
-        "recorded {}\nposes: {} ({} in single support), {:.1} s\nstability margin: min {:.1} mm\n",
-        out.display(),
-        summary.poses_done,
-        singles,
-        summary.duration_s,
-        summary.min_margin_m * 1000.0
-    );
-    if summary.ga_solves > 0 {
-        text += &format!(
-            "GA: {}/{} solves converged, {} generations in all, worst foot error {:.3} mm\n",
-            summary.ga_converged,
-            summary.ga_solves,
-            summary.ga_generations,
-            summary.worst_position_error_m * 1000.0
-        );
-    } else {
-        text += &format!("closed-form IK: worst foot error {:.2e} m\n", summary.worst_position_error_m);
-    }
-    text += &format!(
-        "SSC-32: {} frames, {} bytes sent, {} received\n",
-        summary.frames_sent, summary.tx_bytes, summary.rx_bytes
-    );
     let total: u64 = counts.values().sum();
-    text += &format!("messages: {total} on {} of the {} channels declared\n", counts.len(), Topic::ALL.len());
-    io::print(&text)
+    io::print(&format!(
+        "recorded {}\n{}messages: {total} on {} of the {} channels declared\n",
+        out.display(),
+        summary.text(plan),
+        counts.len(),
+        Topic::ALL.len()
+    ))
 }
