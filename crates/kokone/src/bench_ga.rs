@@ -4,6 +4,8 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use clap::{Args, ValueEnum};
+
+use crate::args::{SolverArg, SolverArgs};
 use kokone_ga::{GaOptions, NoObserver, RouletteWeight, positions};
 use kokone_model::Robot;
 
@@ -16,21 +18,16 @@ pub struct BenchGaArgs {
     /// Runs per position (thesis: 30).
     #[arg(long, default_value_t = 30)]
     runs: u32,
-    /// First seed.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// Population size (default: the GA's default).
-    #[arg(long)]
-    population: Option<usize>,
+    /// The GA: `--seed` is the first seed (default 1), `--population`, `--max-generations`;
+    /// restarts are the experiment's (none, then 5).
+    #[command(flatten)]
+    solver: SolverArgs,
     /// Roulette weight of a fitness (default: the GA's default).
     #[arg(long, value_enum)]
     roulette: Option<RouletteArg>,
     /// Only the table with restarts.
     #[arg(long)]
     only_restarts: bool,
-    /// Show a progress bar on stderr.
-    #[arg(long)]
-    progress: bool,
 }
 
 struct Solve {
@@ -44,11 +41,11 @@ pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
     if args.runs == 0 {
         anyhow::bail!("--runs must be at least 1");
     }
-    let positions = positions::thesis_experiment(robot);
-    let mut base = GaOptions::default();
-    if let Some(n) = args.population {
-        base.population_size = n;
+    if args.solver.solver == Some(SolverArg::Analytic) || args.solver.max_restarts.is_some() {
+        anyhow::bail!("bench ga runs the GA, without and then with 5 restarts: drop --solver and --max-restarts");
     }
+    let positions = positions::thesis_experiment(robot);
+    let mut base = args.solver.ga_options(GaOptions::default());
     if let Some(r) = args.roulette {
         base.roulette_weight = r.into();
     }
@@ -59,7 +56,7 @@ pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
         &[("without restarts", 0), ("with restarts (5)", 5)]
     };
     let total = positions.len() as u64 * u64::from(args.runs) * variants.len() as u64;
-    let bar = crate::control::bar(total, "{bar:40} {pos}/{len} solves, {elapsed} (eta {eta})", args.progress);
+    let bar = crate::control::bar(total, "{bar:40} {pos}/{len} solves, {elapsed} (eta {eta})", args.solver.progress);
     let mut out = String::new();
     out += &format!(
         "GA experiment: {} positions × {} runs, population {}, roulette {:?}, p_c {}, p_m {}, target {}, {} generations max\n\n",
@@ -81,7 +78,7 @@ pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
             let target = p.hip_from_foot();
             let mut solves = Vec::new();
             for run in 0..args.runs {
-                let seed = args.seed + 1000 * u64::from(p.number) + u64::from(run);
+                let seed = base.seed + 1000 * u64::from(p.number) + u64::from(run);
                 let start = Instant::now();
                 let result = kokone_ga::solve(leg, &target, p.number, &GaOptions { seed, ..options }, &mut NoObserver)?;
                 let wall = start.elapsed();
