@@ -192,3 +192,14 @@ fn export_rerun_and_walk_rrd_write_rrd_files() {
     refused(&["export", "rerun", "/nonexistent.mcap", rrd.to_str().unwrap()], "cannot read /nonexistent.mcap");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn bench_ga_measures_random_workspace_poses() {
+    let out = kokone(&["bench", "ga", "--workspace", "6", "--runs", "1", "--max-generations", "40"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("6 random workspace poses × 1 runs"), "{stdout}");
+    assert_eq!(stdout.matches("Converged (fitness ≤ target): ").count(), 2, "without and with restarts: {stdout}");
+    assert!(stdout.contains("p99"), "{stdout}");
+    refused(&["bench", "ga", "--workspace", "0"], "--workspace must be at least 1 pose");
+}

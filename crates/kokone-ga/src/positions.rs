@@ -5,6 +5,9 @@
 //! standing height, swayed 0 or ±1.5 cm sideways over the support foot, the foot 2 cm behind to
 //! 2 cm ahead of the hip, on the ground or lifted 1 cm (the swing foot), flat and pointing
 //! forward; the legs alternate, right first. Each is reachable (tested with the closed form).
+//!
+//! [`workspace`] draws poses over the whole reachable workspace instead, for the experiment
+//! beyond the walk's range.
 
 use kokone_model::{Robot, Side};
 use nalgebra::Isometry3;
@@ -53,4 +56,42 @@ pub fn thesis_experiment(robot: &Robot) -> Vec<Position> {
         }
     }
     out
+}
+
+/// `n` random reachable foot poses over the legs' whole workspace: each is the forward
+/// kinematics of a configuration drawn uniformly inside the joint ranges (ChaCha8 from `seed`),
+/// the legs alternating, right first; the hip upright at the origin of the world frame.
+pub fn workspace(robot: &Robot, n: usize, seed: u64) -> Vec<Position> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|k| {
+            let leg = if k % 2 == 0 { Side::Right } else { Side::Left };
+            let joints = &robot.leg(leg).joints;
+            let q: [f64; 6] = std::array::from_fn(|i| rng.random_range(joints[i].min_rad..=joints[i].max_rad));
+            Position {
+                number: u32::try_from(k + 1).unwrap_or(u32::MAX),
+                leg,
+                world_from_hip: Isometry3::identity(),
+                world_from_foot: robot.leg(leg).hip_from_foot(&q),
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn workspace_poses_are_seeded_and_reachable() {
+        let robot = Robot::kokone();
+        let poses = workspace(&robot, 300, 7);
+        assert_eq!(poses, workspace(&robot, 300, 7), "same seed, same poses");
+        assert_ne!(poses[0].world_from_foot, workspace(&robot, 1, 8)[0].world_from_foot);
+        for p in &poses {
+            let solutions = robot.leg(p.leg).ik_all(&p.hip_from_foot());
+            assert!(solutions.is_ok_and(|s| !s.as_slice().is_empty()), "pose {} is reachable", p.number);
+        }
+    }
 }

@@ -28,6 +28,10 @@ pub struct BenchGaArgs {
     /// Only the table with restarts.
     #[arg(long)]
     only_restarts: bool,
+    /// Instead of the thesis' 30 positions, N random reachable poses over the legs' whole
+    /// workspace (FK of random in-range joints, drawn from --seed).
+    #[arg(long, value_name = "N")]
+    workspace: Option<usize>,
 }
 
 struct Solve {
@@ -44,8 +48,12 @@ pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
     if args.solver.solver == Some(SolverArg::Analytic) || args.solver.max_restarts.is_some() {
         anyhow::bail!("bench ga runs the GA, without and then with 5 restarts: drop --solver and --max-restarts");
     }
-    let positions = positions::thesis_experiment(robot);
     let mut base = args.solver.ga_options(GaOptions::default());
+    let positions = match args.workspace {
+        Some(0) => anyhow::bail!("--workspace must be at least 1 pose"),
+        Some(n) => positions::workspace(robot, n, base.seed),
+        None => positions::thesis_experiment(robot),
+    };
     if let Some(r) = args.roulette {
         base.roulette_weight = r.into();
     }
@@ -59,8 +67,9 @@ pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
     let bar = crate::control::bar(total, "{bar:40} {pos}/{len} solves, {elapsed} (eta {eta})", args.solver.progress);
     let mut out = String::new();
     out += &format!(
-        "GA experiment: {} positions × {} runs, population {}, roulette {:?}, p_c {}, p_m {}, target {}, {} generations max\n\n",
+        "GA experiment: {} {} × {} runs, population {}, roulette {:?}, p_c {}, p_m {}, target {}, {} generations max\n\n",
         positions.len(),
+        if args.workspace.is_some() { "random workspace poses" } else { "positions" },
         args.runs,
         base.population_size,
         base.roulette_weight,
@@ -114,7 +123,7 @@ pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
         all_walls.sort();
         let ga_median = all_walls[all_walls.len() / 2];
         out += &format!(
-            "Closed-form IK on the same 30 poses: median {:.3} µs per leg ({repeats} repeats each); GA with restarts, median {:.3} ms per leg: ratio GA / closed form = {:.0}×\n",
+            "Closed-form IK on the same poses: median {:.3} µs per leg ({repeats} repeats each); GA with restarts, median {:.3} ms per leg: ratio GA / closed form = {:.0}×\n",
             cf_median.as_secs_f64() * 1e6,
             ga_median.as_secs_f64() * 1e3,
             ga_median.as_secs_f64() / cf_median.as_secs_f64()
@@ -125,7 +134,12 @@ pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn table(title: &str, per_position: &[Vec<Solve>]) -> String {
-    let mut s = format!("### GA {title}\n\n| position | mean | best | worst | std dev |\n|---:|---:|---:|---:|---:|\n");
+    let mut s = format!("### GA {title}\n\n");
+    // A row per position for the thesis' 30; a workspace of hundreds is summed up only.
+    let rows = per_position.len() <= 30;
+    if rows {
+        s += "| position | mean | best | worst | std dev |\n|---:|---:|---:|---:|---:|\n";
+    }
     let mut sums = [0.0; 4];
     for (i, solves) in per_position.iter().enumerate() {
         let f: Vec<f64> = solves.iter().map(|s| s.fitness).collect();
@@ -137,17 +151,23 @@ fn table(title: &str, per_position: &[Vec<Solve>]) -> String {
         for (acc, v) in sums.iter_mut().zip([mean, best, worst, sd]) {
             *acc += v;
         }
-        s += &format!("| {} | {mean:.6} | {best:.6} | {worst:.6} | {sd:.6} |\n", i + 1);
+        if rows {
+            s += &format!("| {} | {mean:.6} | {best:.6} | {worst:.6} | {sd:.6} |\n", i + 1);
+        }
     }
     let m = per_position.len() as f64;
-    s += &format!(
-        "| **average** | {:.6} | {:.6} | {:.6} | {:.6} |\n\n",
-        sums[0] / m,
-        sums[1] / m,
-        sums[2] / m,
-        sums[3] / m
-    );
+    let [mean, best, worst, sd] = sums.map(|x| x / m);
     let all: Vec<&Solve> = per_position.iter().flatten().collect();
+    s += &if rows {
+        format!("| **average** | {mean:.6} | {best:.6} | {worst:.6} | {sd:.6} |\n\n")
+    } else {
+        let f: Vec<f64> = all.iter().map(|s| s.fitness).collect();
+        let worst = f.iter().copied().fold(0.0, f64::max);
+        format!(
+            "Final fitness over all solves: mean {:.6}, worst {worst:.6}.\n\n",
+            f.iter().sum::<f64>() / f.len() as f64
+        )
+    };
     let converged = all.iter().filter(|s| s.converged).count();
     let mut gens: Vec<u32> = all.iter().map(|s| s.generations).collect();
     gens.sort_unstable();
@@ -156,7 +176,7 @@ fn table(title: &str, per_position: &[Vec<Solve>]) -> String {
     let q = |len: usize, p: f64| ((len as f64 - 1.0) * p).round() as usize;
     let ms = |d: Duration| d.as_secs_f64() * 1e3;
     s += &format!(
-        "Converged (fitness ≤ target): {converged}/{} ({:.1}%). Generations per solve: median {}, p90 {}, max {}. Wall time per solve: median {:.2} ms, p90 {:.2} ms, max {:.2} ms.\n\n",
+        "Converged (fitness ≤ target): {converged}/{} ({:.1}%). Generations per solve: median {}, p90 {}, max {}. Wall time per solve: median {:.2} ms, p90 {:.2} ms, p99 {:.2} ms, max {:.2} ms.\n\n",
         all.len(),
         100.0 * converged as f64 / all.len() as f64,
         gens[q(gens.len(), 0.5)],
@@ -164,6 +184,7 @@ fn table(title: &str, per_position: &[Vec<Solve>]) -> String {
         gens[gens.len() - 1],
         ms(walls[q(walls.len(), 0.5)]),
         ms(walls[q(walls.len(), 0.9)]),
+        ms(walls[q(walls.len(), 0.99)]),
         ms(walls[walls.len() - 1]),
     );
     s
