@@ -17,6 +17,9 @@
 //! Every parameter is a field of [`GaOptions`]. The RNG is ChaCha8 seeded from
 //! [`GaOptions::seed`]: the same seed gives the same generations, bit for bit. No clock is read.
 //! A solve that does not converge is a result ([`GaResult::converged`] false), not an error.
+//!
+//! [`positions`] holds the experiment's poses (the thesis' 30, or random ones over the whole
+//! workspace) and [`experiment`] its statistics.
 
 use kokone_model::{Leg, LegJoints, Side, frames};
 use nalgebra::{Isometry3, Matrix3, Vector3};
@@ -25,6 +28,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
+pub mod experiment;
 mod operators;
 pub mod positions;
 

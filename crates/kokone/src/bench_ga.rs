@@ -1,11 +1,12 @@
 //! `kokone bench ga`: the thesis' GA experiment (Tables 4.4 and 4.5), reproduced.
 
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use clap::{Args, ValueEnum};
 
 use crate::args::{SolverArg, SolverArgs};
+use kokone_ga::experiment::{self, Solve};
 use kokone_ga::{GaOptions, NoObserver, RouletteWeight, positions};
 use kokone_model::Robot;
 
@@ -32,13 +33,6 @@ pub struct BenchGaArgs {
     /// workspace (FK of random in-range joints, drawn from --seed).
     #[arg(long, value_name = "N")]
     workspace: Option<usize>,
-}
-
-struct Solve {
-    fitness: f64,
-    converged: bool,
-    generations: u32,
-    wall: Duration,
 }
 
 pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
@@ -101,7 +95,7 @@ pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
             }
             per_position.push(solves);
         }
-        out += &table(title, &per_position);
+        out += &experiment::table(title, &per_position);
         all_walls.extend(per_position.iter().flatten().filter(|_| restarts > 0).map(|s| s.wall));
     }
     bar.finish_and_clear();
@@ -131,63 +125,6 @@ pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
     }
     crate::io::print(&out)?;
     Ok(ExitCode::SUCCESS)
-}
-
-fn table(title: &str, per_position: &[Vec<Solve>]) -> String {
-    let mut s = format!("### GA {title}\n\n");
-    // A row per position for the thesis' 30; a workspace of hundreds is summed up only.
-    let rows = per_position.len() <= 30;
-    if rows {
-        s += "| position | mean | best | worst | std dev |\n|---:|---:|---:|---:|---:|\n";
-    }
-    let mut sums = [0.0; 4];
-    for (i, solves) in per_position.iter().enumerate() {
-        let f: Vec<f64> = solves.iter().map(|s| s.fitness).collect();
-        let n = f.len() as f64;
-        let mean = f.iter().sum::<f64>() / n;
-        let best = f.iter().copied().fold(f64::INFINITY, f64::min);
-        let worst = f.iter().copied().fold(0.0, f64::max);
-        let sd = (f.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n).sqrt();
-        for (acc, v) in sums.iter_mut().zip([mean, best, worst, sd]) {
-            *acc += v;
-        }
-        if rows {
-            s += &format!("| {} | {mean:.6} | {best:.6} | {worst:.6} | {sd:.6} |\n", i + 1);
-        }
-    }
-    let m = per_position.len() as f64;
-    let [mean, best, worst, sd] = sums.map(|x| x / m);
-    let all: Vec<&Solve> = per_position.iter().flatten().collect();
-    s += &if rows {
-        format!("| **average** | {mean:.6} | {best:.6} | {worst:.6} | {sd:.6} |\n\n")
-    } else {
-        let f: Vec<f64> = all.iter().map(|s| s.fitness).collect();
-        let worst = f.iter().copied().fold(0.0, f64::max);
-        format!(
-            "Final fitness over all solves: mean {:.6}, worst {worst:.6}.\n\n",
-            f.iter().sum::<f64>() / f.len() as f64
-        )
-    };
-    let converged = all.iter().filter(|s| s.converged).count();
-    let mut gens: Vec<u32> = all.iter().map(|s| s.generations).collect();
-    gens.sort_unstable();
-    let mut walls: Vec<Duration> = all.iter().map(|s| s.wall).collect();
-    walls.sort();
-    let q = |len: usize, p: f64| ((len as f64 - 1.0) * p).round() as usize;
-    let ms = |d: Duration| d.as_secs_f64() * 1e3;
-    s += &format!(
-        "Converged (fitness ≤ target): {converged}/{} ({:.1}%). Generations per solve: median {}, p90 {}, max {}. Wall time per solve: median {:.2} ms, p90 {:.2} ms, p99 {:.2} ms, max {:.2} ms.\n\n",
-        all.len(),
-        100.0 * converged as f64 / all.len() as f64,
-        gens[q(gens.len(), 0.5)],
-        gens[q(gens.len(), 0.9)],
-        gens[gens.len() - 1],
-        ms(walls[q(walls.len(), 0.5)]),
-        ms(walls[q(walls.len(), 0.9)]),
-        ms(walls[q(walls.len(), 0.99)]),
-        ms(walls[walls.len() - 1]),
-    );
-    s
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
