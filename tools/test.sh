@@ -3,7 +3,8 @@
 # binary, every test of the workspace, then independent checks of what Kokone writes:
 # a recording read by the Python `mcap` package, its Foxglove messages validated against
 # @foxglove/schemas, the URDF's kinematics by yourdfpy, and the SVG pictures rendered by
-# rsvg-convert, its rerun export by `rerun rrd verify`, and replay's keys in a tmux terminal. Missing Python/npm/Debian packages
+# rsvg-convert, its rerun export by `rerun rrd verify`, replay's keys in a tmux terminal, and
+# recovered damaged goldens by the Python `mcap` package. Missing Python/npm/Debian packages
 # are installed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -33,6 +34,7 @@ bash tools/check_foxglove.sh "$scratch/walk.mcap"
 python3 tools/check_urdf.py "$kokone"
 bash tools/check_rrd.sh "$kokone" "$scratch/walk.mcap"
 bash tools/check_keyboard.sh "$kokone" recordings/walk-analytic.mcap
+for golden in recordings/*.mcap; do bash tools/check_recover.sh "$kokone" "$golden"; done
 "$kokone" plot "$scratch/walk.mcap" --out "$scratch/plots" > /dev/null
 for svg in "$scratch"/plots/*.svg; do
   rsvg-convert "$svg" -o "${svg%.svg}.png"
