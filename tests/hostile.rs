@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{golden, kokone, ok, scratch};
+use common::{golden, inspect, kokone, ok, scratch};
 use kokone_log::Recording;
 use kokone_log::messages::Ssc32Command;
 use rand::{Rng, SeedableRng};
@@ -186,14 +186,14 @@ fn readers_survive_flipped_bytes_and_recover_skips_bad_chunks() {
     let dir = scratch("flip");
     let name = "walk-ga-seed1.mcap";
     let bytes = std::fs::read(golden(name)).unwrap();
-    let whole: Value = serde_json::from_str(&ok(&["inspect", "--json", &golden(name)])).unwrap();
+    let whole = inspect(Path::new(&golden(name)));
     let total = whole["messages"].as_u64().unwrap();
     for at in [bytes.len() * 2 / 5, 280_000] {
         let mut bad = bytes.clone();
         bad[at] ^= 0x40;
         let path = dir.join(format!("flip{at}.mcap"));
         std::fs::write(&path, &bad).unwrap();
-        let v: Value = serde_json::from_str(&ok(&["inspect", "--json", &s(&path)])).unwrap();
+        let v = inspect(&path);
         let kept = v["messages"].as_u64().unwrap();
         assert!(kept > total * 9 / 10, "flip at {at}: {kept} of {total} kept");
         let lost = v["messages_lost"].as_u64().unwrap();
@@ -205,7 +205,7 @@ fn readers_survive_flipped_bytes_and_recover_skips_bad_chunks() {
         if lost > 0 {
             assert!(stdout.contains(&format!("lost {lost} messages")) && stdout.contains("bytes "), "{stdout}");
         }
-        let r: Value = serde_json::from_str(&ok(&["inspect", "--json", &s(&fixed)])).unwrap();
+        let r = inspect(&fixed);
         assert_eq!(r["messages"].as_u64(), Some(kept));
     }
     std::fs::remove_dir_all(&dir).ok();
@@ -324,7 +324,7 @@ fn numbers_flags_and_files_from_the_hostile_run() {
     ok(&["run", "--allow-unstable", "--solver", "analytic", "--targets", &s(&bom), "--out", &x]);
     // The summary counts channels as inspect lists them.
     let summary = ok(&["walk", "--solver", "analytic", "--out", &x]);
-    let v: Value = serde_json::from_str(&ok(&["inspect", "--json", &x])).unwrap();
+    let v = inspect(Path::new(&x));
     let declared = v["channels"].as_array().unwrap().len();
     let used = v["channels"].as_array().unwrap().iter().filter(|c| c["messages"].as_u64() > Some(0)).count();
     assert!(summary.contains(&format!("on {used} of the {declared} channels declared")), "{summary}");
@@ -348,30 +348,26 @@ fn numbers_flags_and_files_from_the_hostile_run() {
 fn sigterm_finishes_the_recording_like_ctrl_c() {
     let dir = scratch("sigterm");
     let path = dir.join("term.mcap");
-    let child = Command::new(env!("CARGO_BIN_EXE_kokone"))
-        .args(["walk", "--pty-emulator", "--solver", "analytic", "--out", &s(&path)])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(1800));
-    Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
-    let out = child.wait_with_output().unwrap();
+    let out = terminated_after(&["walk", "--pty-emulator", "--solver", "analytic", "--out", &s(&path)], 1800);
     assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: Value = serde_json::from_str(&ok(&["inspect", "--json", &s(&path)])).unwrap();
-    assert_eq!(v["complete"], true, "the recording is finished");
+    assert_eq!(inspect(&path)["complete"], true, "the recording is finished");
     // The emulator, too, stops on SIGTERM, even with an absurd --duration-s.
+    let out = terminated_after(&["emulator", "--duration-s", "1e308"], 300);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Runs kokone with `args`, sends it SIGTERM after `ms` milliseconds, and waits for it.
+fn terminated_after(args: &[&str], ms: u64) -> std::process::Output {
     let child = Command::new(env!("CARGO_BIN_EXE_kokone"))
-        .args(["emulator", "--duration-s", "1e308"])
+        .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(300));
+    std::thread::sleep(Duration::from_millis(ms));
     Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
-    std::fs::remove_dir_all(&dir).ok();
+    child.wait_with_output().unwrap()
 }
 
 /// The binary under a 2 GiB address-space limit: a reader that trusts a claimed size aborts.

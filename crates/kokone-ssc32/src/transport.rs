@@ -104,18 +104,6 @@ pub enum PortSpec {
     Mock,
 }
 
-impl PortSpec {
-    /// How a recording names the port.
-    pub fn describe(&self) -> String {
-        match self {
-            PortSpec::Emulator => "emulator (virtual clock)".into(),
-            PortSpec::PtyEmulator { .. } => "emulator on a pty".into(),
-            PortSpec::Serial { path, .. } => path.clone(),
-            PortSpec::Mock => "mock".into(),
-        }
-    }
-}
-
 /// Opens the port of `spec` behind a transport whose sends `guard` checks.
 pub fn open(spec: &PortSpec, guard: MotionGuard) -> Result<Transport<Box<dyn Port>>, Ssc32Error> {
     let port: Box<dyn Port> = match spec {

@@ -5,6 +5,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
+use kokone_ssc32::Port;
+
 /// `<prefix>-<UTC time>.mcap` beside `dir_of` (or in the current folder).
 pub fn stamped_path(dir_of: Option<&Path>, prefix: &str) -> PathBuf {
     let stamp = humantime::format_rfc3339_seconds(SystemTime::now()).to_string().replace(':', "-");
@@ -18,8 +20,13 @@ pub fn derived_path(input: &Path, what: &str) -> PathBuf {
     stamped_path(Some(input), &format!("{stem}-{what}"))
 }
 
-/// Nanoseconds since the Unix epoch: the base time of recordings made in real time.
-pub fn wall_clock_ns() -> u64 {
+/// The base time of a recording's log times: the wall clock (ns since the Unix epoch) for a
+/// port that runs in real time; 0 offline (no port, or a virtual clock), so that offline
+/// recordings are reproducible.
+pub fn base_time_ns(port: Option<&dyn Port>) -> u64 {
+    if !port.is_some_and(|p| p.is_real_time()) {
+        return 0;
+    }
     SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 

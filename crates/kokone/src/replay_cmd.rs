@@ -11,7 +11,7 @@ use kokone_log::messages::Ssc32Command;
 use kokone_model::Robot;
 use kokone_pipeline::replay::{self, ReplayOptions, Schedule, Scheduled, SolverChoice, Stage};
 use kokone_pipeline::{Header, PlanParams, Session, SessionConfig};
-use kokone_ssc32::{Calibration, MotionGuard, Port as _, PortSpec};
+use kokone_ssc32::{Calibration, MotionGuard, PortSpec};
 
 use crate::args::{OutArgs, PortArgs, SendArgs, SolverArg, SolverArgs};
 use crate::control::CliControl;
@@ -146,7 +146,7 @@ fn resend(
     let out_path = args.out.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, "replay"));
     let out = files.output(&out_path, Written::AsItRuns)?;
     let transport = kokone_ssc32::open(&spec, MotionGuard::new(calibration))?;
-    let base = if transport.port().is_real_time() { recording_file::wall_clock_ns() } else { 0 };
+    let base = recording_file::base_time_ns(Some(transport.port().as_ref()));
     let metadata =
         recording_file::metadata(BTreeMap::from([("replay_of".to_string(), args.file.display().to_string())]));
     let config = SessionConfig { base_time_ns: base, ..SessionConfig::default() };

@@ -80,8 +80,9 @@ pub fn session(
         Some(spec) => Some(kokone_ssc32::open(spec, MotionGuard::new(calibration))?),
         None => None,
     };
+    // The in-memory emulator is recorded by its clock; every other port by its name.
     let port = match (&s.port, &transport) {
-        (Some(spec @ (PortSpec::Emulator | PortSpec::Mock)), _) => spec.describe(),
+        (Some(PortSpec::Emulator), _) => "emulator (virtual clock)".to_string(),
         (_, Some(t)) => t.port().name().to_string(),
         _ => "none".into(),
     };
@@ -96,8 +97,7 @@ pub fn session(
     };
     // Offline (virtual clock) recordings start at t = 0 so that they are reproducible; real-time
     // ones carry the wall clock.
-    let real_time = transport.as_ref().is_some_and(|t| t.port().is_real_time());
-    let base_time_ns = if real_time { recording_file::wall_clock_ns() } else { 0 };
+    let base_time_ns = recording_file::base_time_ns(transport.as_ref().map(|t| t.port().as_ref()));
     let config = s.config(base_time_ns);
     let metadata = recording_file::metadata(BTreeMap::from([
         ("robot".to_string(), robot.description().name.clone()),
