@@ -79,6 +79,7 @@ fn a_ga_that_does_not_converge_says_so() {
         "3",
         "--max-restarts",
         "0",
+        "--faithful",
         "--foot-in-hip",
         "0.021511,-0.0225,-0.197201",
     ]);
@@ -195,11 +196,21 @@ fn export_rerun_and_walk_rrd_write_rrd_files() {
 
 #[test]
 fn bench_ga_measures_random_workspace_poses() {
-    let out = kokone(&["bench", "ga", "--workspace", "6", "--runs", "1", "--max-generations", "40"]);
+    let out =
+        kokone(&["bench", "ga", "--workspace", "6", "--runs", "1", "--max-generations", "40", "--warm-cycles", "1"]);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("6 random workspace poses × 1 runs"), "{stdout}");
-    assert_eq!(stdout.matches("Converged (fitness ≤ target): ").count(), 2, "without and with restarts: {stdout}");
+    assert_eq!(
+        stdout.matches("Converged (fitness ≤ target): ").count(),
+        4,
+        "default and faithful, without and with restarts: {stdout}"
+    );
     assert!(stdout.contains("p99"), "{stdout}");
+    for row in ["| closed form | 6/6 |", "| GA default |", "| GA faithful |", "| warm (previous tick) |"] {
+        assert!(stdout.contains(row), "{row}: {stdout}");
+    }
+    // The default converges on all six even with runs of 40 generations (stall, restart, polish).
+    assert!(stdout.contains("| GA default | 6/6 |"), "{stdout}");
     refused(&["bench", "ga", "--workspace", "0"], "--workspace must be at least 1 pose");
 }

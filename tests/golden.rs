@@ -7,7 +7,7 @@ use std::process::Command;
 
 /// (golden file, the `kokone` arguments that make it, without `--out`).
 const GOLDEN: &[(&str, &[&str])] = &[
-    ("walk-ga-seed1.mcap", &["walk", "--cycles", "1", "--population", "60", "--seed", "1"]),
+    ("walk-ga-seed1.mcap", &["walk", "--cycles", "1", "--seed", "1"]),
     ("walk-analytic.mcap", &["walk", "--solver", "analytic"]),
     (
         "thesis-example-3.mcap",

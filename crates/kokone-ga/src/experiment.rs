@@ -14,6 +14,8 @@ pub struct Solve {
     pub converged: bool,
     /// Generations over all its runs.
     pub generations: u32,
+    /// Whether the polish, not a generation, gave its joints.
+    pub polished: bool,
     /// How long it took.
     pub wall: Duration,
 }
@@ -56,6 +58,7 @@ pub fn table(title: &str, per_position: &[Vec<Solve>]) -> String {
         )
     };
     let converged = all.iter().filter(|s| s.converged).count();
+    let polished = all.iter().filter(|s| s.converged && s.polished).count();
     let mut gens: Vec<u32> = all.iter().map(|s| s.generations).collect();
     gens.sort_unstable();
     let mut walls: Vec<Duration> = all.iter().map(|s| s.wall).collect();
@@ -63,7 +66,7 @@ pub fn table(title: &str, per_position: &[Vec<Solve>]) -> String {
     let q = |len: usize, p: f64| ((len as f64 - 1.0) * p).round() as usize;
     let ms = |d: Duration| d.as_secs_f64() * 1e3;
     s += &format!(
-        "Converged (fitness ≤ target): {converged}/{} ({:.1}%). Generations per solve: median {}, p90 {}, max {}. Wall time per solve: median {:.2} ms, p90 {:.2} ms, p99 {:.2} ms, max {:.2} ms.\n\n",
+        "Converged (fitness ≤ target): {converged}/{} ({:.1}%; {polished} finished by the polish). Generations per solve: median {}, p90 {}, max {}. Wall time per solve: median {:.2} ms, p90 {:.2} ms, p99 {:.2} ms, max {:.2} ms.\n\n",
         all.len(),
         100.0 * converged as f64 / all.len() as f64,
         gens[q(gens.len(), 0.5)],

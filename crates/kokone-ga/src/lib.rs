@@ -30,6 +30,7 @@ use serde::{Deserialize, Serialize};
 
 pub mod experiment;
 mod operators;
+mod polish;
 pub mod positions;
 
 pub use operators::{crossover_two_point, mutation_sigma, roulette_pick, roulette_weights};
@@ -47,9 +48,13 @@ pub enum RouletteWeight {
     ReciprocalOnePlus,
 }
 
-/// Every parameter of the GA. `Default` is the thesis' values plus our population size.
+/// Every parameter of the GA. `Default` is Kokone's measured choice (BENCHMARKS.md, "The GA over
+/// the whole workspace"); [`GaOptions::faithful`] is the thesis' algorithm as first reproduced.
+///
+/// A field missing from a recorded `GaOptions` (a recording made before it existed) takes the
+/// faithful preset's value: that is what such a recording ran.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields, default = "GaOptions::faithful")]
 pub struct GaOptions {
     /// Individuals per generation (the thesis gives none; see BENCHMARKS.md for the choice).
     pub population_size: usize,
@@ -71,12 +76,48 @@ pub struct GaOptions {
     pub max_restarts: u32,
     /// Roulette weight of a fitness.
     pub roulette_weight: RouletteWeight,
-    /// RNG seed.
+    /// A run ends early ("stalls") when its best fitness has not fallen below
+    /// `stall_ratio` × the fitness of the last mark within this many generations; 0 = never
+    /// (the thesis: a run always goes to `max_generations`).
+    pub stall_generations: u32,
+    /// The fall that counts as progress for [`GaOptions::stall_generations`] (0.5: halved).
+    pub stall_ratio: f64,
+    /// When a run stalls or reaches `max_generations`, polish its best individual by a local
+    /// search (Levenberg–Marquardt on the thesis' residual) before giving up on the run; the
+    /// thesis has none.
+    pub polish: bool,
+    /// Whether a trajectory's solver (the pipeline) starts each pose's first run from the
+    /// previous pose's solution ([`solve_from`]); the thesis starts every solve afresh.
+    pub warm_start: bool,
+    /// σ (radians) of the warm-started population around the start ([`solve_from`]).
+    pub warm_sigma_rad: f64,
+    /// RNG seed. Run `k` of a solve draws from the seed's ChaCha8 stream `k`.
     pub seed: u64,
+    /// Threads the runs may use (0 = every core). Runs are independent and the first converged
+    /// one wins in run order, so the result is the same for any number: not recorded.
+    #[serde(skip)]
+    pub threads: usize,
 }
 
 impl Default for GaOptions {
     fn default() -> Self {
+        GaOptions {
+            population_size: 20,
+            mutation_probability: 0.5,
+            sigma_divisor: 15.0,
+            max_restarts: 100,
+            stall_generations: 400,
+            polish: true,
+            warm_start: true,
+            ..GaOptions::faithful()
+        }
+    }
+}
+
+impl GaOptions {
+    /// The thesis' algorithm exactly as Kokone first reproduced it (Tables 4.4 and 4.5): population
+    /// 20, every run to 8000 generations unless it converges, up to 5 restarts.
+    pub fn faithful() -> Self {
         GaOptions {
             population_size: 20,
             crossover_probability: 0.7,
@@ -88,7 +129,13 @@ impl Default for GaOptions {
             max_generations: 8000,
             max_restarts: 5,
             roulette_weight: RouletteWeight::Reciprocal,
+            stall_generations: 0,
+            stall_ratio: 0.5,
+            polish: false,
+            warm_start: false,
+            warm_sigma_rad: 0.05,
             seed: 0,
+            threads: 0,
         }
     }
 }
@@ -149,8 +196,10 @@ pub struct GaResult {
     pub restarts: u32,
     /// Whether the fitness reached the target.
     pub converged: bool,
-    /// Fitness evaluations over all runs.
+    /// Fitness evaluations over all runs (the polish's not counted).
     pub evaluations: u64,
+    /// Whether the joints are the polish's ([`GaOptions::polish`]) rather than a generation's.
+    pub polished: bool,
 }
 
 /// The largest population a solve accepts (a population of 100 000 legs takes about 10 MB of
@@ -191,6 +240,8 @@ impl GaOptions {
         check("sigma_divisor", self.sigma_divisor, self.sigma_divisor > 0.0, "positive")?;
         check("target_fitness", self.target_fitness, self.target_fitness >= 0.0, "non-negative")?;
         check("max_generations", self.max_generations as f64, self.max_generations >= 1, "at least 1")?;
+        check("stall_ratio", self.stall_ratio, self.stall_ratio > 0.0 && self.stall_ratio <= 1.0, "in (0, 1]")?;
+        check("warm_sigma_rad", self.warm_sigma_rad, self.warm_sigma_rad >= 0.0, "non-negative")?;
         Ok(())
     }
 }
@@ -204,18 +255,28 @@ pub fn fitness(wanted_r: &Matrix3<f64>, wanted_p_cm: &Vector3<f64>, leg: &Leg, q
     (dr + dp).sqrt()
 }
 
-/// Reusable buffers: a solve allocates once, never per generation or individual.
-#[derive(Debug, Clone, Default)]
-struct Buffers {
-    population: Vec<LegJoints>,
-    next: Vec<LegJoints>,
-    fitness: Vec<f64>,
-    cumulative: Vec<f64>,
+/// The fitness of four individuals at once ([`Leg::foot_in_hip_dh_x4`]); the same quantity as
+/// [`fitness`], to a few ulp.
+#[inline]
+pub fn fitness_x4(wanted_r: &Matrix3<f64>, wanted_p_cm: &Vector3<f64>, leg: &Leg, q: &[LegJoints; 4]) -> [f64; 4] {
+    let reached = leg.foot_in_hip_dh_x4(q);
+    std::array::from_fn(|lane| {
+        let mut sum = 0.0;
+        for c in 0..3 {
+            for axis in 0..3 {
+                let d = wanted_r[(c, axis)] - reached.axes[axis][c][lane];
+                sum += d * d;
+            }
+            let d = wanted_p_cm[c] - reached.p_m[c][lane] * 100.0;
+            sum += d * d;
+        }
+        sum.sqrt()
+    })
 }
 
-/// Solves one leg for the foot pose `hip_from_foot` (body convention, as `Leg::hip_from_foot`).
-///
-/// `pose_index` only labels the reports. The observer sees every generation of every run.
+/// Solves one leg for the foot pose `hip_from_foot` (body convention, as `Leg::hip_from_foot`),
+/// from a uniformly drawn population. `pose_index` only labels the reports. The observer sees
+/// every generation of every run used, in order.
 pub fn solve(
     leg: &Leg,
     hip_from_foot: &Isometry3<f64>,
@@ -223,123 +284,262 @@ pub fn solve(
     options: &GaOptions,
     observer: &mut dyn Observer,
 ) -> Result<GaResult, GaError> {
+    solve_from(leg, hip_from_foot, pose_index, options, None, observer)
+}
+
+/// [`solve`], warm-started: when `start` is given, the first run's population is `start` itself
+/// and Gaussian draws around it (σ = [`GaOptions::warm_sigma_rad`], clamped to the ranges); the
+/// restarts draw uniformly as usual, so a poor start costs one run, not the solve.
+pub fn solve_from(
+    leg: &Leg,
+    hip_from_foot: &Isometry3<f64>,
+    pose_index: u32,
+    options: &GaOptions,
+    start: Option<&LegJoints>,
+    observer: &mut dyn Observer,
+) -> Result<GaResult, GaError> {
     options.validate()?;
     let wanted = frames::body_pose_to_dh(hip_from_foot);
-    let wanted_r: Matrix3<f64> = wanted.rotation.to_rotation_matrix().into_inner();
-    let wanted_p_cm = wanted.translation.vector * 100.0;
-    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
-    let n = options.population_size;
-    let mut buffers = Buffers {
-        population: vec![[0.0; GENES]; n],
-        next: vec![[0.0; GENES]; n],
-        fitness: vec![0.0; n],
-        cumulative: vec![0.0; n],
+    let problem = Problem {
+        leg,
+        wanted_r: wanted.rotation.to_rotation_matrix().into_inner(),
+        wanted_p_cm: wanted.translation.vector * 100.0,
+        pose_index,
+        options,
+        start: start.map(|q| std::array::from_fn(|g| q[g].clamp(leg.joints[g].min_rad, leg.joints[g].max_rad))),
     };
-    let mut best_overall: Option<(f64, LegJoints)> = None;
-    let mut generations = 0u32;
-    let mut evaluations = 0u64;
-    let mut restarts = 0u32;
-    for restart in 0..=options.max_restarts {
-        restarts = restart;
-        let (fit, q, gens) =
-            run_once(leg, &wanted_r, &wanted_p_cm, pose_index, restart, options, &mut rng, &mut buffers, observer);
-        generations += gens;
-        evaluations += u64::from(gens) * n as u64;
-        if best_overall.is_none_or(|(f, _)| fit < f) {
-            best_overall = Some((fit, q));
+    let runs = options.max_restarts + 1;
+    let threads = match options.threads {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    }
+    .min(usize::try_from(runs).unwrap_or(usize::MAX));
+    let mut total = Total::default();
+    if threads <= 1 {
+        for restart in 0..runs {
+            let outcome = problem.run(restart, &|| false, observer);
+            if total.add(restart, &outcome, options) {
+                break;
+            }
         }
-        if fit <= options.target_fitness {
-            break;
+    } else {
+        for (restart, (outcome, reports)) in parallel_runs(&problem, runs, threads).into_iter().enumerate() {
+            for report in &reports {
+                observer.generation(report);
+            }
+            if total.add(restart as u32, &outcome, options) {
+                break;
+            }
         }
     }
-    let (fitness, joints_rad) = best_overall.unwrap_or_else(|| unreachable!("at least one run"));
+    let (fitness, joints_rad, polished) = total.best.unwrap_or_else(|| unreachable!("at least one run"));
     let (position_error_m, orientation_error_rad) = frames::pose_error(&leg.hip_from_foot(&joints_rad), hip_from_foot);
     Ok(GaResult {
         joints_rad,
         fitness,
         position_error_m,
         orientation_error_rad,
-        generations,
-        restarts,
+        generations: total.generations,
+        restarts: total.restarts,
         converged: fitness <= options.target_fitness,
-        evaluations,
+        evaluations: u64::from(total.generations) * options.population_size as u64,
+        polished,
     })
 }
 
-/// One run of Algorithm 1. Returns the best fitness, its joints and the generations evaluated.
-#[allow(clippy::too_many_arguments, reason = "private; the pieces of one solve")]
-fn run_once(
-    leg: &Leg,
-    wanted_r: &Matrix3<f64>,
-    wanted_p_cm: &Vector3<f64>,
+/// The runs `0..runs` on `threads` threads, each run a pure function of its index (its own RNG
+/// stream), so the outcome is the sequential one whatever the threads: every run before the
+/// first converged one is complete; runs after it are cancelled and left out.
+fn parallel_runs(problem: &Problem<'_>, runs: u32, threads: usize) -> Vec<LoggedRun> {
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicU32, Ordering};
+    let next = AtomicU32::new(0);
+    let first_converged = AtomicU32::new(u32::MAX);
+    let done: Mutex<Vec<Option<LoggedRun>>> = Mutex::new(vec![None; runs as usize]);
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| {
+                loop {
+                    let restart = next.fetch_add(1, Ordering::Relaxed);
+                    if restart >= runs || restart > first_converged.load(Ordering::Acquire) {
+                        return;
+                    }
+                    let mut reports = Vec::new();
+                    let cancelled = || first_converged.load(Ordering::Relaxed) < restart;
+                    let outcome = problem.run(restart, &cancelled, &mut |r: &GenerationReport| reports.push(*r));
+                    if outcome.fitness <= problem.options.target_fitness {
+                        first_converged.fetch_min(restart, Ordering::AcqRel);
+                    }
+                    if !outcome.cancelled {
+                        let mut done = done.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                        done[restart as usize] = Some((outcome, reports));
+                    }
+                }
+            });
+        }
+    });
+    let done = done.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner);
+    // Up to the first gap: a gap is a cancelled run, which comes only after a converged one.
+    done.into_iter().map_while(|d| d).collect()
+}
+
+/// A run and the reports it made, kept for the observer until the run's turn comes.
+type LoggedRun = (RunOutcome, Vec<GenerationReport>);
+
+/// The runs so far of one solve.
+#[derive(Debug, Default)]
+struct Total {
+    best: Option<(f64, LegJoints, bool)>,
+    generations: u32,
+    restarts: u32,
+}
+
+impl Total {
+    /// Adds run `restart`; true when the solve is over (it converged).
+    fn add(&mut self, restart: u32, outcome: &RunOutcome, options: &GaOptions) -> bool {
+        self.restarts = restart;
+        self.generations = self.generations.saturating_add(outcome.generations);
+        if self.best.is_none_or(|(f, _, _)| outcome.fitness < f) {
+            self.best = Some((outcome.fitness, outcome.joints, outcome.polished));
+        }
+        outcome.fitness <= options.target_fitness
+    }
+}
+
+/// What one solve is after, shared by its runs.
+#[derive(Debug)]
+struct Problem<'a> {
+    leg: &'a Leg,
+    wanted_r: Matrix3<f64>,
+    wanted_p_cm: Vector3<f64>,
     pose_index: u32,
-    restart: u32,
-    options: &GaOptions,
-    rng: &mut ChaCha8Rng,
-    b: &mut Buffers,
-    observer: &mut dyn Observer,
-) -> (f64, LegJoints, u32) {
-    let n = options.population_size;
-    // Initialise: uniform inside the joint ranges.
-    for individual in b.population.iter_mut() {
-        for (gene, joint) in individual.iter_mut().zip(&leg.joints) {
-            *gene = rng.random_range(joint.min_rad..=joint.max_rad);
+    options: &'a GaOptions,
+    start: Option<LegJoints>,
+}
+
+/// The end of one run.
+#[derive(Debug, Clone, Copy)]
+struct RunOutcome {
+    fitness: f64,
+    joints: LegJoints,
+    generations: u32,
+    cancelled: bool,
+    polished: bool,
+}
+
+impl Problem<'_> {
+    /// Fills `fitness` for `population` four individuals at a time (the last block padded).
+    fn evaluate(&self, population: &[LegJoints], fitness: &mut [f64]) {
+        for (block, out) in population.chunks(4).zip(fitness.chunks_mut(4)) {
+            let q: [LegJoints; 4] = std::array::from_fn(|i| block[i.min(block.len() - 1)]);
+            let f = fitness_x4(&self.wanted_r, &self.wanted_p_cm, self.leg, &q);
+            out.copy_from_slice(&f[..out.len()]);
         }
     }
-    let mut generation = 0u32;
-    loop {
-        // Fitness of every individual.
-        let mut best_i = 0;
-        let mut sum = 0.0;
-        for (i, individual) in b.population.iter().enumerate() {
-            let f = fitness(wanted_r, wanted_p_cm, leg, individual);
-            b.fitness[i] = f;
-            sum += f;
-            if f < b.fitness[best_i] {
-                best_i = i;
+
+    /// One run of Algorithm 1, on its own RNG stream (the seed's stream `restart`). It ends at the
+    /// target, after `max_generations`, when it stalls (no fall of the best fitness below
+    /// `stall_ratio` × the last mark within `stall_generations`), or when `cancelled()` says so.
+    fn run(&self, restart: u32, cancelled: &dyn Fn() -> bool, observer: &mut dyn Observer) -> RunOutcome {
+        let options = self.options;
+        let leg = self.leg;
+        let n = options.population_size;
+        let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+        rng.set_stream(u64::from(restart));
+        let mut population = vec![[0.0; GENES]; n];
+        let mut next = vec![[0.0; GENES]; n];
+        let mut fitness = vec![0.0; n];
+        let mut cumulative = vec![0.0; n];
+        // Initialise: uniform inside the joint ranges, or around the warm start.
+        match self.start.filter(|_| restart == 0) {
+            Some(start) => {
+                for (i, individual) in population.iter_mut().enumerate() {
+                    for (g, joint) in leg.joints.iter().enumerate() {
+                        let z: f64 = if i == 0 { 0.0 } else { rng.sample(StandardNormal) };
+                        individual[g] = (start[g] + options.warm_sigma_rad * z).clamp(joint.min_rad, joint.max_rad);
+                    }
+                }
             }
-        }
-        let best_fitness = b.fitness[best_i];
-        let best = b.population[best_i];
-        observer.generation(&GenerationReport {
-            pose_index,
-            leg: leg.side,
-            restart,
-            generation,
-            best_fitness,
-            mean_fitness: sum / n as f64,
-            best_joints_rad: best,
-        });
-        generation += 1;
-        if best_fitness <= options.target_fitness || generation >= options.max_generations {
-            return (best_fitness, best, generation);
-        }
-        // Selection: roulette wheel over the fitness weights.
-        roulette_weights(&b.fitness, options.roulette_weight, &mut b.cumulative);
-        for slot in b.next.iter_mut() {
-            *slot = b.population[roulette_pick(&b.cumulative, rng)];
-        }
-        // Crossover: consecutive pairs, two cut points, with p_c.
-        for pair in b.next.chunks_exact_mut(2) {
-            if rng.random_bool(options.crossover_probability) {
-                let (first, second) = pair.split_at_mut(1);
-                let cut_a = rng.random_range(0..=GENES);
-                let cut_b = rng.random_range(0..=GENES);
-                crossover_two_point(&mut first[0], &mut second[0], cut_a, cut_b);
-            }
-        }
-        // Mutation: Gaussian around the best individual, adaptive σ.
-        let sigma = mutation_sigma(best_fitness, options);
-        for individual in b.next.iter_mut() {
-            for (g, joint) in leg.joints.iter().enumerate() {
-                if rng.random_bool(options.mutation_probability) {
-                    let z: f64 = rng.sample(StandardNormal);
-                    individual[g] = (best[g] + sigma * z).clamp(joint.min_rad, joint.max_rad);
+            None => {
+                for individual in population.iter_mut() {
+                    for (gene, joint) in individual.iter_mut().zip(&leg.joints) {
+                        *gene = rng.random_range(joint.min_rad..=joint.max_rad);
+                    }
                 }
             }
         }
-        // Elitism: the best survives unchanged.
-        b.next[0] = best;
-        std::mem::swap(&mut b.population, &mut b.next);
+        let mut generation = 0u32;
+        let mut mark = (f64::INFINITY, 0u32);
+        loop {
+            self.evaluate(&population, &mut fitness);
+            let mut best_i = 0;
+            for (i, &f) in fitness.iter().enumerate() {
+                if f < fitness[best_i] {
+                    best_i = i;
+                }
+            }
+            let best_fitness = fitness[best_i];
+            let best = population[best_i];
+            observer.generation(&GenerationReport {
+                pose_index: self.pose_index,
+                leg: leg.side,
+                restart,
+                generation,
+                best_fitness,
+                mean_fitness: fitness.iter().sum::<f64>() / n as f64,
+                best_joints_rad: best,
+            });
+            if best_fitness <= options.stall_ratio * mark.0 {
+                mark = (best_fitness, generation);
+            }
+            generation += 1;
+            let stalled = options.stall_generations > 0 && generation - mark.1 > options.stall_generations;
+            let over = best_fitness <= options.target_fitness || generation >= options.max_generations || stalled;
+            if over || cancelled() {
+                let mut outcome = RunOutcome {
+                    fitness: best_fitness,
+                    joints: best,
+                    generations: generation,
+                    cancelled: !over,
+                    polished: false,
+                };
+                if over
+                    && options.polish
+                    && best_fitness > options.target_fitness
+                    && let Some((joints, fitness)) =
+                        polish::polish(leg, &self.wanted_r, &self.wanted_p_cm, &best, best_fitness)
+                {
+                    outcome = RunOutcome { fitness, joints, polished: true, ..outcome };
+                }
+                return outcome;
+            }
+            // Selection: roulette wheel over the fitness weights.
+            roulette_weights(&fitness, options.roulette_weight, &mut cumulative);
+            for slot in next.iter_mut() {
+                *slot = population[roulette_pick(&cumulative, &mut rng)];
+            }
+            // Crossover: consecutive pairs, two cut points, with p_c.
+            for pair in next.chunks_exact_mut(2) {
+                if rng.random_bool(options.crossover_probability) {
+                    let (first, second) = pair.split_at_mut(1);
+                    let cut_a = rng.random_range(0..=GENES);
+                    let cut_b = rng.random_range(0..=GENES);
+                    crossover_two_point(&mut first[0], &mut second[0], cut_a, cut_b);
+                }
+            }
+            // Mutation: Gaussian around the best individual, adaptive σ.
+            let sigma = mutation_sigma(best_fitness, options);
+            for individual in next.iter_mut() {
+                for (g, joint) in leg.joints.iter().enumerate() {
+                    if rng.random_bool(options.mutation_probability) {
+                        let z: f64 = rng.sample(StandardNormal);
+                        individual[g] = (best[g] + sigma * z).clamp(joint.min_rad, joint.max_rad);
+                    }
+                }
+            }
+            // Elitism: the best survives unchanged.
+            next[0] = best;
+            std::mem::swap(&mut population, &mut next);
+        }
     }
 }

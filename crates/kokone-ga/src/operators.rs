@@ -103,10 +103,13 @@ mod tests {
 
     #[test]
     fn sigma_schedule_is_the_thesis() {
-        let o = GaOptions::default();
+        let o = GaOptions::faithful();
         assert_eq!(mutation_sigma(5.0, &o), 0.1);
         assert_eq!(mutation_sigma(1.0, &o), 0.1, "≥ 1.0 keeps σ = 0.1");
         assert!((mutation_sigma(0.9, &o) - 0.6).abs() < 1e-15, "below 1.0, σ = f / 1.5 (even above 0.1)");
         assert!((mutation_sigma(0.003, &o) - 0.002).abs() < 1e-15);
+        // Kokone's default divides by 15 (BENCHMARKS.md): a joint step of f/15 rad moves the foot
+        // about f cm at the leg's ~15 cm lever arm.
+        assert!((mutation_sigma(0.3, &GaOptions::default()) - 0.02).abs() < 1e-15);
     }
 }

@@ -58,12 +58,19 @@ pub fn thesis_experiment(robot: &Robot) -> Vec<Position> {
     out
 }
 
+/// The ChaCha8 stream of [`workspace`]'s draws ("pose" in ASCII).
+pub const WORKSPACE_STREAM: u64 = 0x706f_7365;
+
 /// `n` random reachable foot poses over the legs' whole workspace: each is the forward
-/// kinematics of a configuration drawn uniformly inside the joint ranges (ChaCha8 from `seed`),
+/// kinematics of a configuration drawn uniformly inside the joint ranges (ChaCha8 from `seed`,
+/// stream [`WORKSPACE_STREAM`]),
 /// the legs alternating, right first; the hip upright at the origin of the world frame.
 pub fn workspace(robot: &Robot, n: usize, seed: u64) -> Vec<Position> {
     use rand::{Rng, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    // A stream of its own: the GA draws its first population from stream 0 of its seed, and a
+    // pose drawn from the same numbers would be solved by chance in generation 0.
+    rng.set_stream(WORKSPACE_STREAM);
     (0..n)
         .map(|k| {
             let leg = if k % 2 == 0 { Side::Right } else { Side::Left };

@@ -113,3 +113,58 @@ pub enum GaitError {
         phase: String,
     },
 }
+
+/// The hip and feet at one instant between keyframes ([`interpolate`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tick {
+    /// Time from the first pose, seconds.
+    pub t_s: f64,
+    /// The hip in the world frame.
+    pub world_from_hip: Isometry3<f64>,
+    /// The right foot in the world frame.
+    pub world_from_right_foot: Isometry3<f64>,
+    /// The left foot in the world frame.
+    pub world_from_left_foot: Isometry3<f64>,
+}
+
+impl Tick {
+    /// A foot in the hip frame: what the IK stage solves.
+    pub fn hip_from_foot(&self, side: Side) -> Isometry3<f64> {
+        let foot = match side {
+            Side::Right => self.world_from_right_foot,
+            Side::Left => self.world_from_left_foot,
+        };
+        self.world_from_hip.inverse() * foot
+    }
+}
+
+/// The plan sampled at `rate_hz` in Cartesian space: each move from one pose to the next (taking
+/// the next pose's `duration_s`) as a straight line of the hip and feet positions and a slerp of
+/// their orientations, from the first pose to the last, both included.
+pub fn interpolate(plan: &[PlannedPose], rate_hz: f64) -> Vec<Tick> {
+    let Some(first) = plan.first() else { return Vec::new() };
+    let at = |p: &PlannedPose, t_s| Tick {
+        t_s,
+        world_from_hip: p.world_from_hip,
+        world_from_right_foot: p.world_from_right_foot,
+        world_from_left_foot: p.world_from_left_foot,
+    };
+    let mut ticks = vec![at(first, 0.0)];
+    let mut start_s = 0.0;
+    let period_s = 1.0 / rate_hz;
+    for pair in plan.windows(2) {
+        let (a, b) = (&pair[0], &pair[1]);
+        let steps = (b.duration_s * rate_hz).round().max(1.0) as usize;
+        for k in 1..=steps {
+            let u = k as f64 / steps as f64;
+            ticks.push(Tick {
+                t_s: start_s + k as f64 * period_s,
+                world_from_hip: a.world_from_hip.lerp_slerp(&b.world_from_hip, u),
+                world_from_right_foot: a.world_from_right_foot.lerp_slerp(&b.world_from_right_foot, u),
+                world_from_left_foot: a.world_from_left_foot.lerp_slerp(&b.world_from_left_foot, u),
+            });
+        }
+        start_s += steps as f64 * period_s;
+    }
+    ticks
+}

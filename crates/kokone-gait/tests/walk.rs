@@ -167,3 +167,37 @@ fn the_thesis_targets_files_match_the_schema() {
         ));
     }
 }
+
+/// The walk at 50 Hz: keyframes are hit exactly, the ticks are evenly spaced, and between two
+/// keyframes every foot moves along the straight line.
+#[test]
+fn interpolated_walk_passes_through_every_keyframe() {
+    let robot = kokone_model::Robot::kokone();
+    let plan = kokone_gait::plan_walk(&robot, &kokone_gait::WalkParams::default()).unwrap();
+    let ticks = kokone_gait::interpolate(&plan, 50.0);
+    let total_s: f64 = plan[1..].iter().map(|p| p.duration_s).sum();
+    assert_eq!(ticks.len(), 1 + (total_s * 50.0).round() as usize);
+    for pair in ticks.windows(2) {
+        assert!((pair[1].t_s - pair[0].t_s - 0.02).abs() < 1e-12);
+    }
+    let mut k = 0;
+    for (i, p) in plan.iter().enumerate() {
+        if i > 0 {
+            k += (p.duration_s * 50.0).round() as usize;
+        }
+        let t = &ticks[k];
+        assert!(
+            (t.world_from_right_foot.translation.vector - p.world_from_right_foot.translation.vector).norm() < 1e-12
+        );
+        assert!((t.world_from_hip.translation.vector - p.world_from_hip.translation.vector).norm() < 1e-12);
+        if i > 0 {
+            // Halfway through the move, the hip is halfway.
+            let steps = (p.duration_s * 50.0).round() as usize;
+            if steps.is_multiple_of(2) {
+                let mid = &ticks[k - steps / 2].world_from_hip.translation.vector;
+                let want = (plan[i - 1].world_from_hip.translation.vector + p.world_from_hip.translation.vector) / 2.0;
+                assert!((mid - want).norm() < 1e-12);
+            }
+        }
+    }
+}

@@ -122,6 +122,38 @@ impl Leg {
         (Matrix3::from_columns(&[x, y, z]), p)
     }
 
+    /// [`Leg::foot_in_hip_dh`] of four configurations at once, laid out for SIMD (`wide::f64x4`:
+    /// the sines and cosines by a branch-free polynomial, accurate to a few ulp). The genetic
+    /// algorithm evaluates its population four individuals at a time with it.
+    #[inline]
+    pub fn foot_in_hip_dh_x4(&self, q: &[LegJoints; 4]) -> FootInHipX4 {
+        use wide::f64x4;
+        let splat = f64x4::splat;
+        let zero = splat(0.0);
+        let one = splat(1.0);
+        let mut x = [one, zero, zero];
+        let mut y = [zero, one, zero];
+        let mut z = [zero, zero, one];
+        let mut p = [zero, zero, zero];
+        for (j, row) in self.rows.iter().enumerate() {
+            let (st, ct) = f64x4::new([q[0][j], q[1][j], q[2][j], q[3][j]]).sin_cos();
+            let (d, a, ca, sa) = (splat(row.d_m), splat(row.a_m), splat(row.cos_alpha), splat(row.sin_alpha));
+            let x_new: [f64x4; 3] = std::array::from_fn(|k| x[k] * ct + y[k] * st);
+            let u: [f64x4; 3] = std::array::from_fn(|k| y[k] * ct - x[k] * st);
+            for k in 0..3 {
+                p[k] += z[k] * d + x_new[k] * a;
+            }
+            let z_new: [f64x4; 3] = std::array::from_fn(|k| z[k] * ca - u[k] * sa);
+            y = std::array::from_fn(|k| u[k] * ca + z[k] * sa);
+            z = z_new;
+            x = x_new;
+        }
+        let lanes = |v: [f64x4; 3]| v.map(|c| c.to_array());
+        let base = self.base_in_hip_dh_m;
+        let p_m = std::array::from_fn(|k| (p[k] + splat(base[k])).to_array());
+        FootInHipX4 { axes: [lanes(x), lanes(y), lanes(z)], p_m }
+    }
+
     /// The thesis' `A_C` (`A_CD` right, `A_CI` left): DH frame 6 in the hip DH frame (m).
     #[inline]
     pub fn foot_in_hip_dh(&self, q: &LegJoints) -> (Matrix3<f64>, Vector3<f64>) {
@@ -153,6 +185,15 @@ impl Leg {
             * Isometry3::from_parts(Translation3::identity(), frames::body_from_dh_quat().inverse());
         LegFrames { hip_from_base, hip_from_links, hip_from_foot }
     }
+}
+
+/// Four results of [`Leg::foot_in_hip_dh_x4`], lane `i` from configuration `i`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FootInHipX4 {
+    /// The x, y and z axes of DH frame 6 (the rotation's columns), each `[component][lane]`.
+    pub axes: [[[f64; 4]; 3]; 3],
+    /// Its origin in the hip DH frame, metres, `[component][lane]`.
+    pub p_m: [[f64; 4]; 3],
 }
 
 /// Every frame of one leg, in the hip frame.

@@ -192,3 +192,30 @@ fn round_trip_200k_random_configurations() {
     }
     assert!(worst_m < 1e-9 && worst_rad < 1e-9, "worst {worst_m} m, {worst_rad} rad");
 }
+
+/// The four-lane FK agrees with the scalar one to 1e-14 over random configurations, including
+/// angles far outside the ranges (the GA clamps, but the polynomial must reduce any argument).
+#[test]
+fn four_lane_fk_matches_the_scalar_fk() {
+    let robot = Robot::kokone();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let mut worst: f64 = 0.0;
+    for n in 0..20_000 {
+        let leg = robot.leg(if n % 2 == 0 { Side::Right } else { Side::Left });
+        let span = if n % 10 == 0 { 20.0 } else { 1.0 };
+        let qs: [LegJoints; 4] = std::array::from_fn(|_| {
+            std::array::from_fn(|i| span * rng.random_range(leg.joints[i].min_rad..=leg.joints[i].max_rad))
+        });
+        let batch = leg.foot_in_hip_dh_x4(&qs);
+        for (lane, q) in qs.iter().enumerate() {
+            let (r, p) = leg.foot_in_hip_dh(q);
+            for c in 0..3 {
+                worst = worst.max((batch.p_m[c][lane] - p[c]).abs());
+                for axis in 0..3 {
+                    worst = worst.max((batch.axes[axis][c][lane] - r[(c, axis)]).abs());
+                }
+            }
+        }
+    }
+    assert!(worst < 1e-14, "largest difference {worst}");
+}

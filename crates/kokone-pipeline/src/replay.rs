@@ -10,6 +10,7 @@
 use std::io::{Seek, Write};
 use std::time::Duration;
 
+use kokone_ga::GaOptions;
 use kokone_gait::{PlannedPose, Stability};
 use kokone_log::foxglove::LogLevel;
 use kokone_log::messages::{IkSolution, PlanTarget, ReplayFrame, Ssc32Command};
@@ -421,6 +422,9 @@ pub struct SolverChoice {
     pub max_generations: Option<u32>,
     /// Other GA restarts.
     pub max_restarts: Option<u32>,
+    /// The GA's faithful preset (the thesis' algorithm) instead of the recording's options, with
+    /// the recording's seed.
+    pub faithful: bool,
 }
 
 /// What a re-run from a recorded stage needs: the plan, the recorded IK stage when it is not
@@ -452,6 +456,9 @@ pub fn rerun_from(robot: &Robot, rec: &Recording, stage: Stage, choice: SolverCh
         Solver::Analytic
     } else {
         let mut o = params.ga.unwrap_or_default();
+        if choice.faithful {
+            o = GaOptions { seed: o.seed, ..GaOptions::faithful() };
+        }
         o.seed = choice.seed.unwrap_or(o.seed);
         o.population_size = choice.population.unwrap_or(o.population_size);
         o.max_generations = choice.max_generations.unwrap_or(o.max_generations);

@@ -260,7 +260,9 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             Solver::Ga(options) => {
                 let options = GaOptions { seed: ga_seed(options.seed, index, side), ..*options };
                 let mut observer = GaRecorder { recorder: &mut self.recorder, time_ns: t, control, error: None };
-                let r = kokone_ga::solve(leg, &target, index, &options, &mut observer)
+                // Warm start: the previous pose's solution (the neutral stance before the first).
+                let start = options.warm_start.then_some(&self.reference[k]);
+                let r = kokone_ga::solve_from(leg, &target, index, &options, start, &mut observer)
                     .map_err(|error| PipelineError::Ga { pose: index, error })?;
                 if let Some(e) = observer.error {
                     return Err(e.into());

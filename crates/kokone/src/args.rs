@@ -97,9 +97,18 @@ pub struct SolverArgs {
     /// GA generations per run before a restart (thesis: 8000).
     #[arg(long)]
     pub max_generations: Option<u32>,
-    /// GA restarts after a run that did not converge (thesis: 5).
+    /// GA restarts after a run that did not converge (default 100: runs end early when they
+    /// stall; thesis: 5).
     #[arg(long)]
     pub max_restarts: Option<u32>,
+    /// The GA exactly as the thesis describes it (population 20, p_m 0.3, σ = best/1.5, every run
+    /// to 8000 generations, 5 restarts, no polish, no warm start) instead of Kokone's default.
+    #[arg(long)]
+    pub faithful: bool,
+    /// Threads a GA solve may use for its restarts (default: every core). The result does not
+    /// depend on it.
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
     /// Show progress on stderr.
     #[arg(long)]
     pub progress: bool,
@@ -116,7 +125,9 @@ impl SolverArgs {
 
     /// `base` with the flags given on top (the seed defaults to [`DEFAULT_SEED`]).
     pub fn ga_options(&self, base: GaOptions) -> GaOptions {
+        let base = if self.faithful { GaOptions::faithful() } else { base };
         GaOptions {
+            threads: self.threads.unwrap_or(base.threads),
             seed: self.seed.unwrap_or(DEFAULT_SEED),
             population_size: self.population.unwrap_or(base.population_size),
             max_generations: self.max_generations.unwrap_or(base.max_generations),
@@ -132,6 +143,8 @@ impl SolverArgs {
             || self.population.is_some()
             || self.max_generations.is_some()
             || self.max_restarts.is_some()
+            || self.faithful
+            || self.threads.is_some()
     }
 }
 

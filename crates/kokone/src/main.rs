@@ -108,7 +108,8 @@ enum ExportCommand {
 
 #[derive(Debug, Subcommand)]
 enum BenchCommand {
-    /// The thesis' GA experiment: 30 positions × 30 runs, without and with restarts.
+    /// The GA experiments: the thesis' 30 positions (or --workspace N random poses), Kokone's
+    /// default beside the thesis' preset and the closed form, and warm starts along the walk.
     Ga(bench_ga::BenchGaArgs),
 }
 

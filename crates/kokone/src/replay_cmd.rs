@@ -184,6 +184,7 @@ fn rerun_stages(
         population: args.solver.population,
         max_generations: args.solver.max_generations,
         max_restarts: args.solver.max_restarts,
+        faithful: args.solver.faithful,
     };
     let rerun = replay::rerun_from(robot, rec, stage, choice)
         .with_context(|| format!("{} cannot be re-run", args.file.display()))?;
