@@ -1,25 +1,37 @@
 //! The thesis' genetic algorithm for one leg's inverse kinematics (chapter 4.6.2, Algorithms 1–3),
-//! faithful to the text, deterministic for a seed, and observable generation by generation.
+//! deterministic for a seed, observable generation by generation, and made to converge on every
+//! reachable pose.
 //!
+//! The thesis' algorithm, every part of it a field of [`GaOptions`]:
 //! - One individual is the six joint angles of a leg, real-valued, bounded by the joint ranges.
 //! - Fitness (minimised) is the thesis' `‖A_mc⁻¹·A_Pie − A_C(θ)‖`: the **Frobenius norm** of the
 //!   4×4 difference between the wanted and the reached foot pose in the hip DH frame, with lengths
-//!   in **centimetres**, so that the thesis' threshold 0.001 keeps its meaning.
+//!   in **centimetres**, so that the thesis' threshold 0.001 keeps its meaning. The population is
+//!   evaluated four individuals at a time ([`fitness_x4`], SIMD).
 //! - Roulette-wheel proportional selection (De Jong) on a weight made from the fitness
 //!   ([`RouletteWeight`]; default `1/fitness`).
 //! - Two-point crossover with `p_c = 0.7`: two cut points drawn in `0..=6`, the genes between
 //!   them swapped.
-//! - Gaussian mutation, `p_m = 0.3` per gene: the gene is redrawn around the best individual's
-//!   gene, `σ = 0.1` while the best fitness is ≥ 1.0, else `σ = best / 1.5`; clamped to the range.
+//! - Gaussian mutation, `p_m` per gene: the gene is redrawn around the best individual's gene,
+//!   `σ = 0.1` while the best fitness is ≥ 1.0, else `σ = best / divisor`; clamped to the range.
 //! - Elitism: the best individual survives unchanged into the next generation.
-//! - Stop when the best fitness ≤ 0.001 or after 8000 generations; restart up to 5 times.
+//! - A run stops when the best fitness ≤ 0.001 or after 8000 generations; the solve restarts.
 //!
-//! Every parameter is a field of [`GaOptions`]. The RNG is ChaCha8 seeded from
-//! [`GaOptions::seed`]: the same seed gives the same generations, bit for bit. No clock is read.
-//! A solve that does not converge is a result ([`GaResult::converged`] false), not an error.
+//! [`GaOptions::faithful`] is that algorithm with the thesis' values (`p_m = 0.3`, divisor 1.5,
+//! 5 restarts). [`GaOptions::default`] is Kokone's measured choice over the whole workspace
+//! (BENCHMARKS.md): `p_m = 0.5`, divisor 15, and three additions — a run that has not halved its
+//! best fitness within 400 generations ends (it *stalls*) and its best individual is polished by
+//! a local search (Levenberg–Marquardt on the same residual, `polish.rs`) before the next
+//! restart, up to 100 restarts; and a trajectory's poses start from the previous solution
+//! ([`solve_from`], [`GaOptions::warm_start`]).
 //!
-//! [`positions`] holds the experiment's poses (the thesis' 30, or random ones over the whole
-//! workspace) and [`experiment`] its statistics.
+//! Run `k` of a solve draws from stream `k` of ChaCha8 seeded with [`GaOptions::seed`], so runs
+//! are independent: they run on [`GaOptions::threads`] threads and the first converged one in run
+//! order wins, the same result bit for bit for any number of threads. No clock is read. A solve
+//! that does not converge is a result ([`GaResult::converged`] false), not an error.
+//!
+//! [`positions`] holds the experiments' poses (the thesis' 30, or random ones over the whole
+//! workspace) and [`experiment`] their statistics.
 
 use kokone_model::{Leg, LegJoints, Side, frames};
 use nalgebra::{Isometry3, Matrix3, Vector3};
