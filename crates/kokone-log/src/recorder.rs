@@ -1,5 +1,5 @@
 //! The recorder: one MCAP file per session, zstd chunks, JSON messages with `jsonschema`
-//! schemas, every channel declared up front.
+//! schemas, every channel declared up front but the simulator's (declared when first written).
 
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
@@ -63,6 +63,20 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(Recorder { writer, channel_ids, sequence: 0, messages: BTreeMap::new() })
     }
 
+    /// Declares a channel not declared up front (the simulator's), with its schema.
+    fn declare(&mut self, topic: Topic) -> Result<u16, LogError> {
+        let schema_id = self
+            .writer
+            .add_schema(topic.schema_name(), "jsonschema", topic.schema_text().as_bytes())
+            .map_err(mcap_error("schema"))?;
+        let id = self
+            .writer
+            .add_channel(schema_id, topic.name(), "json", &BTreeMap::new())
+            .map_err(mcap_error("channel"))?;
+        self.channel_ids.insert(topic, id);
+        Ok(id)
+    }
+
     /// Writes one message on its channel at `log_time_ns` (nanoseconds; the session's clock).
     pub fn write<M: Message>(&mut self, log_time_ns: u64, message: &M) -> Result<(), LogError> {
         let data = serde_json::to_vec(message)
@@ -72,7 +86,10 @@ impl<W: Write + Seek> Recorder<W> {
 
     /// Writes one message's JSON bytes as they are (a message copied from a recording).
     pub fn write_raw(&mut self, topic: Topic, log_time_ns: u64, data: &[u8]) -> Result<(), LogError> {
-        let channel_id = self.channel_ids[&topic];
+        let channel_id = match self.channel_ids.get(&topic) {
+            Some(&id) => id,
+            None => self.declare(topic)?,
+        };
         let header = mcap::records::MessageHeader {
             channel_id,
             sequence: self.sequence,

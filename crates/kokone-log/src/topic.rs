@@ -63,6 +63,12 @@ pub enum Topic {
     Log,
     /// `/replay/frame`, per frame a replay sent.
     ReplayFrame,
+    /// `/sim/state`, the simulated robot at 100 Hz (only in simulated sessions).
+    SimState,
+    /// `/sim/tf`, the simulated robot's frames under `sim/` (only in simulated sessions).
+    SimTf,
+    /// `/sim/verdict`, once at the end of a simulated session.
+    SimVerdict,
 }
 
 impl Topic {
@@ -101,12 +107,19 @@ impl Topic {
             Topic::JointStates => "/joint_states",
             Topic::Log => "/log",
             Topic::ReplayFrame => "/replay/frame",
+            Topic::SimState => "/sim/state",
+            Topic::SimTf => "/sim/tf",
+            Topic::SimVerdict => "/sim/verdict",
         }
     }
 
+    /// The simulator's topics: declared when first written, so a recording without a
+    /// simulator has none of them.
+    pub const SIM: [Topic; 3] = [Topic::SimState, Topic::SimTf, Topic::SimVerdict];
+
     /// The topic with this name.
     pub fn from_name(name: &str) -> Option<Topic> {
-        Topic::ALL.into_iter().find(|t| t.name() == name)
+        Topic::ALL.into_iter().chain(Topic::SIM).find(|t| t.name() == name)
     }
 
     /// The schema's name in the recording.
@@ -125,6 +138,9 @@ impl Topic {
             Topic::JointStates => "foxglove.JointStates",
             Topic::Log => "foxglove.Log",
             Topic::ReplayFrame => "kokone.ReplayFrame",
+            Topic::SimState => "kokone.SimState",
+            Topic::SimTf => "foxglove.FrameTransforms",
+            Topic::SimVerdict => "kokone.SimVerdict",
         }
     }
 
@@ -144,6 +160,9 @@ impl Topic {
             Topic::JointStates => "foxglove/JointStates.schema.json",
             Topic::Log => "foxglove/Log.schema.json",
             Topic::ReplayFrame => "replay-frame.schema.json",
+            Topic::SimState => "sim-state.schema.json",
+            Topic::SimTf => "foxglove/FrameTransforms.schema.json",
+            Topic::SimVerdict => "sim-verdict.schema.json",
         }
     }
 
@@ -168,6 +187,9 @@ impl Topic {
             Topic::JointStates => schema!("foxglove/JointStates.schema.json"),
             Topic::Log => schema!("foxglove/Log.schema.json"),
             Topic::ReplayFrame => schema!("replay-frame.schema.json"),
+            Topic::SimState => schema!("sim-state.schema.json"),
+            Topic::SimTf => schema!("foxglove/FrameTransforms.schema.json"),
+            Topic::SimVerdict => schema!("sim-verdict.schema.json"),
         }
     }
 }

@@ -24,6 +24,7 @@ pub mod ik;
 mod num;
 pub mod report;
 mod robot;
+pub mod statics;
 pub mod urdf;
 
 pub use description::{LEG_JOINTS, RobotDescription};

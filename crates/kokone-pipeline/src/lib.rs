@@ -317,5 +317,23 @@ pub(crate) fn record_transfers<W: Write + Seek, P: Port>(
             }
         }
     }
+    record_port_messages(tr, recorder, base_time_ns, port_epoch, false)?;
     Ok((tx, rx))
+}
+
+/// Writes what the port itself has for the recording (a simulator's `/sim/*`); with `end`, its
+/// closing messages too.
+pub(crate) fn record_port_messages<W: Write + Seek, P: Port>(
+    tr: &mut Transport<P>,
+    recorder: &mut Recorder<W>,
+    base_time_ns: u64,
+    port_epoch: Duration,
+    end: bool,
+) -> Result<(), LogError> {
+    for record in tr.port_mut().take_records(end) {
+        let Some(topic) = kokone_log::Topic::from_name(record.topic) else { continue };
+        let t = base_time_ns + duration_ns(record.time.saturating_sub(port_epoch));
+        recorder.write_raw(topic, t, &record.json)?;
+    }
+    Ok(())
 }

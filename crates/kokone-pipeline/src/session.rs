@@ -103,7 +103,10 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
     }
 
     /// Finishes the recording (summary, indexes, footer); returns the output and the transport.
-    pub fn finish(self) -> Result<(W, Option<Transport<P>>), PipelineError> {
+    pub fn finish(mut self) -> Result<(W, Option<Transport<P>>), PipelineError> {
+        if let Some(tr) = self.transport.as_mut() {
+            crate::record_port_messages(tr, &mut self.recorder, self.config.base_time_ns, self.port_epoch, true)?;
+        }
         Ok((self.recorder.finish()?, self.transport))
     }
 
@@ -127,6 +130,10 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         given: Option<&[GivenIk]>,
         control: &mut dyn Control,
     ) -> Result<Summary, PipelineError> {
+        if let (Some(tr), Some(first), Some(last)) = (self.transport.as_mut(), plan.first(), plan.last()) {
+            let travel = last.world_from_hip.translation.vector - first.world_from_hip.translation.vector;
+            tr.port_mut().expect_hip_travel([travel.x, travel.y]);
+        }
         let mut start_s = 0.0;
         for pose in plan {
             let t = self.ns(start_s);

@@ -28,4 +28,4 @@ pub use calibration::Calibration;
 pub use encoder::{EncodeOptions, EncodedFrame, SpeedPolicy, encode};
 pub use error::Ssc32Error;
 pub use safety::MotionGuard;
-pub use transport::{EmulatedPort, MockPort, Port, PortSpec, SerialPort, Transport, open};
+pub use transport::{BYTE_TIME, EmulatedPort, MockPort, Port, PortRecord, PortSpec, SerialPort, Transport, open};

@@ -55,6 +55,37 @@ pub trait Port: Send {
     fn emulator_received(&self) -> Option<Vec<u8>> {
         None
     }
+    /// Messages the port itself has for the recording since the last call (a simulator's
+    /// state); with `end`, also its closing ones (a simulator's verdict). None for a board.
+    fn take_records(&mut self, end: bool) -> Vec<PortRecord> {
+        let _ = end;
+        Vec::new()
+    }
+    /// Why the session failed on this port, if it did without an error (a simulated robot
+    /// that fell), as one line.
+    fn failure(&self) -> Option<String> {
+        None
+    }
+    /// A one-line report of the port's own outcome (a simulator's verdict); None for a board.
+    fn report(&self) -> Option<String> {
+        None
+    }
+    /// Tells the port how far the session's plan moves the hip in the floor plane (x, y),
+    /// metres, for a simulator's verdict; ignored by a board.
+    fn expect_hip_travel(&mut self, travel_m: [f64; 2]) {
+        let _ = travel_m;
+    }
+}
+
+/// A message a port has for the recording: its topic, its time on the port's clock, its JSON.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PortRecord {
+    /// The channel, e.g. `/sim/state`.
+    pub topic: &'static str,
+    /// When, on the port's clock.
+    pub time: Duration,
+    /// The message, JSON.
+    pub json: Vec<u8>,
 }
 
 impl<P: Port + ?Sized> Port for Box<P> {
@@ -75,6 +106,18 @@ impl<P: Port + ?Sized> Port for Box<P> {
     }
     fn is_real_time(&self) -> bool {
         (**self).is_real_time()
+    }
+    fn take_records(&mut self, end: bool) -> Vec<PortRecord> {
+        (**self).take_records(end)
+    }
+    fn failure(&self) -> Option<String> {
+        (**self).failure()
+    }
+    fn expect_hip_travel(&mut self, travel_m: [f64; 2]) {
+        (**self).expect_hip_travel(travel_m);
+    }
+    fn report(&self) -> Option<String> {
+        (**self).report()
     }
     fn emulator_received(&self) -> Option<Vec<u8>> {
         (**self).emulator_received()

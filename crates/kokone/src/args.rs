@@ -2,10 +2,13 @@
 
 use std::path::PathBuf;
 
+use anyhow::Context;
 use clap::{Args, ValueEnum};
 use kokone_ga::GaOptions;
-use kokone_ssc32::PortSpec;
+use kokone_model::Robot;
+use kokone_sim::{ServoModel, SimOptions, SimPort};
 use kokone_ssc32::transport::FlowControl;
+use kokone_ssc32::{Calibration, MotionGuard, Port, PortSpec, Transport};
 use serde::Serialize;
 
 /// Serial flow control.
@@ -33,8 +36,16 @@ impl From<FlowArg> for FlowControl {
 #[derive(Debug, Clone, Args)]
 pub struct PortArgs {
     /// Serial device of a real SSC-32 (115200 baud, 8N1); the session runs in real time.
-    #[arg(long, value_name = "PATH", conflicts_with_all = ["pty_emulator", "no_port", "mock"])]
+    #[arg(long, value_name = "PATH", conflicts_with_all = ["pty_emulator", "no_port", "mock", "sim"])]
     pub port: Option<String>,
+    /// Send to the simulated robot: the SSC-32 board model driving a physics Kokone on a virtual
+    /// clock; the recording gains /sim/state, /sim/tf and /sim/verdict, and a fall fails the
+    /// session (exit 4).
+    #[arg(long, conflicts_with_all = ["pty_emulator", "no_port", "mock"])]
+    pub sim: bool,
+    /// The simulator's model (with --sim).
+    #[command(flatten)]
+    pub sim_model: SimArgs,
     /// Run the SSC-32 emulator on a pseudo-terminal in real time and drive it through the
     /// serial code (instead of the in-memory emulator on a virtual clock).
     #[arg(long, conflicts_with_all = ["no_port", "mock"])]
@@ -50,8 +61,99 @@ pub struct PortArgs {
     pub flow_control: FlowArg,
 }
 
+/// The simulator's model: every flag defaults to `kokone_sim::SimOptions::default()`.
+#[derive(Debug, Clone, Args)]
+pub struct SimArgs {
+    /// Servo stall torque, N·m (BMS-380MAX at 4.8 V: 0.412).
+    #[arg(long, value_name = "N_M", requires = "sim")]
+    pub servo_stall_torque_n_m: Option<f64>,
+    /// Servo no-load speed, rad/s (0.16 s/60°: 6.54).
+    #[arg(long, value_name = "RAD_S", requires = "sim")]
+    pub servo_speed_rad_s: Option<f64>,
+    /// Position error at which a servo gives full torque, degrees (its compliance; default 5).
+    #[arg(long, value_name = "DEG", requires = "sim")]
+    pub servo_full_torque_error_deg: Option<f64>,
+    /// Servo deadband, degrees (default 0.36: 4 µs of pulse).
+    #[arg(long, value_name = "DEG", requires = "sim")]
+    pub servo_deadband_deg: Option<f64>,
+    /// Friction of the soles (default 0.8).
+    #[arg(long, requires = "sim")]
+    pub friction: Option<f64>,
+    /// Every mass times this (default 1).
+    #[arg(long, requires = "sim")]
+    pub mass_scale: Option<f64>,
+    /// Start tilted forward by this about the soles' front edge, degrees (default 0).
+    #[arg(long, value_name = "DEG", requires = "sim")]
+    pub sim_pitch_deg: Option<f64>,
+}
+
+impl SimArgs {
+    /// The options given on top of the defaults, checked.
+    pub fn options(&self) -> anyhow::Result<SimOptions> {
+        let d = SimOptions::default();
+        let servo = ServoModel {
+            stall_torque_n_m: self.servo_stall_torque_n_m.unwrap_or(d.servo.stall_torque_n_m),
+            no_load_speed_rad_s: self.servo_speed_rad_s.unwrap_or(d.servo.no_load_speed_rad_s),
+            full_torque_error_rad: self
+                .servo_full_torque_error_deg
+                .map_or(d.servo.full_torque_error_rad, f64::to_radians),
+            deadband_rad: self.servo_deadband_deg.map_or(d.servo.deadband_rad, f64::to_radians),
+            ..d.servo
+        };
+        let options = SimOptions {
+            servo,
+            friction: self.friction.unwrap_or(d.friction),
+            mass_scale: self.mass_scale.unwrap_or(d.mass_scale),
+            initial_pitch_rad: self.sim_pitch_deg.map_or(d.initial_pitch_rad, f64::to_radians),
+            ..d
+        };
+        options.validate().context("--sim cannot run with these flags")?;
+        Ok(options)
+    }
+}
+
+/// A board port, or the simulator.
+#[derive(Debug, Clone)]
+pub enum PortChoice {
+    /// An SSC-32: real, emulated or mocked.
+    Board(PortSpec),
+    /// The simulated robot.
+    Sim(Box<SimOptions>),
+}
+
+impl PortChoice {
+    /// Opens it behind a transport whose sends the calibration's guard checks.
+    pub fn open(&self, robot: &Robot, calibration: &Calibration) -> anyhow::Result<Transport<Box<dyn Port>>> {
+        let guard = MotionGuard::new(calibration);
+        Ok(match self {
+            PortChoice::Board(spec) => kokone_ssc32::open(spec, guard)?,
+            PortChoice::Sim(options) => {
+                let port = SimPort::new(robot, calibration, **options).context("the simulator cannot start")?;
+                Transport::new(Box::new(port) as Box<dyn Port>, guard)
+            }
+        })
+    }
+
+    /// How `/plan/params` names it: the in-memory ports by their clock, the others by name.
+    pub fn recorded_name(&self) -> Option<&'static str> {
+        match self {
+            PortChoice::Board(PortSpec::Emulator) => Some("emulator (virtual clock)"),
+            PortChoice::Sim(_) => Some("simulator (virtual clock)"),
+            PortChoice::Board(_) => None,
+        }
+    }
+}
+
 impl PortArgs {
-    /// The port asked for, `default` if none was; `None` for `--no-port`.
+    /// The port or simulator asked for, `default` if none was; `None` for `--no-port`.
+    pub fn choice(&self, default: PortSpec) -> anyhow::Result<Option<PortChoice>> {
+        if self.sim {
+            return Ok(Some(PortChoice::Sim(Box::new(self.sim_model.options()?))));
+        }
+        Ok(self.spec(default).map(PortChoice::Board))
+    }
+
+    /// The board port asked for, `default` if none was; `None` for `--no-port`.
     pub fn spec(&self, default: PortSpec) -> Option<PortSpec> {
         let flow_control = FlowControl::from(self.flow_control);
         if self.no_port {

@@ -11,7 +11,7 @@ use kokone_log::messages::Ssc32Command;
 use kokone_model::Robot;
 use kokone_pipeline::replay::{self, ReplayOptions, Schedule, Scheduled, SolverChoice, Stage};
 use kokone_pipeline::{Header, PlanParams, Session, SessionConfig};
-use kokone_ssc32::{Calibration, MotionGuard, PortSpec};
+use kokone_ssc32::{Calibration, PortSpec};
 
 use crate::args::{OutArgs, PortArgs, SendArgs, SolverArg, SolverArgs};
 use crate::control::CliControl;
@@ -139,13 +139,13 @@ fn resend(
         io::print(&format!("dry run: {} frames would be sent; nothing was sent\n", schedule.len()))?;
         return Ok(ExitCode::SUCCESS);
     }
-    let spec = args
+    let choice = args
         .port
-        .spec(PortSpec::Emulator)
+        .choice(PortSpec::Emulator)?
         .context("--no-port sends nothing and replay has nothing else to do: use --dry-run to see the frames")?;
     let out_path = args.out.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, "replay"));
     let out = files.output(&out_path, Written::AsItRuns)?;
-    let transport = kokone_ssc32::open(&spec, MotionGuard::new(calibration))?;
+    let transport = choice.open(robot, calibration)?;
     let base = recording_file::base_time_ns(Some(transport.port().as_ref()));
     let metadata =
         recording_file::metadata(BTreeMap::from([("replay_of".to_string(), args.file.display().to_string())]));
@@ -156,12 +156,18 @@ fn resend(
     let mut control = CliControl::new(schedule.len(), "frames", args.solver.progress, true)?;
     let result = session.replay(&schedule, &mut control);
     drop(control);
-    session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
+    let (_, transport) = session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
     out.commit()?;
     let file = args.file.display();
-    session::ended(result, &out_path, |j| {
-        io::print(&format!("replayed {} frames of {file} into {}\n{j}\n", j.frames, out_path.display()))
-    })
+    let port = transport.as_ref().map(|t| t.port().as_ref());
+    let code = session::ended(result, &out_path, |j| {
+        io::print(&format!("replayed {} frames of {file} into {}\n{j}\n", j.frames, out_path.display()))?;
+        if let Some(report) = port.and_then(|p| p.report()) {
+            io::print(&format!("{report}\n"))?;
+        }
+        Ok(())
+    })?;
+    Ok(session::sim_outcome(port, &out_path).unwrap_or(code))
 }
 
 /// `--from plan|ik|encode`: the stages from the chosen one, with today's code and options.
@@ -194,7 +200,7 @@ fn rerun_stages(
         seed: rerun.seed,
         send: args.send.clone(),
         out: Some(args.out.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, "rerun"))),
-        port: if args.dry_run { None } else { args.port.spec(PortSpec::Emulator) },
+        port: if args.dry_run { None } else { args.port.choice(PortSpec::Emulator)? },
         progress: args.solver.progress,
         given: rerun.given.as_deref(),
     };

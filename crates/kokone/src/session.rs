@@ -10,9 +10,9 @@ use kokone_gait::{PlannedPose, TargetsFile, WalkParams};
 use kokone_log::Topic;
 use kokone_model::Robot;
 use kokone_pipeline::{GivenIk, Header, PipelineError, PlanParams, Session, SessionConfig, Solver, Summary};
-use kokone_ssc32::{Calibration, MotionGuard, Port as _, PortSpec, SpeedPolicy};
+use kokone_ssc32::{Calibration, Port as _, SpeedPolicy};
 
-use crate::args::SendArgs;
+use crate::args::{PortChoice, SendArgs};
 use crate::control::CliControl;
 use crate::io::{self, Files, Written};
 use crate::recording_file;
@@ -26,7 +26,7 @@ pub struct Setup<'a> {
     pub send: SendArgs,
     pub out: Option<PathBuf>,
     /// Where the bytes go; `None`: nowhere.
-    pub port: Option<PortSpec>,
+    pub port: Option<PortChoice>,
     pub progress: bool,
     /// The recorded IK stage, when only the stages after it are re-run.
     pub given: Option<&'a [GivenIk]>,
@@ -76,14 +76,11 @@ pub fn session(
     let out_path = s.out.clone().unwrap_or_else(|| recording_file::stamped_path(None, "kokone"));
     let out = files.output(&out_path, Written::AsItRuns)?;
     let rrd = s.rrd.as_deref().map(|p| files.output(p, Written::AtTheEnd)).transpose()?;
-    let transport = match &s.port {
-        Some(spec) => Some(kokone_ssc32::open(spec, MotionGuard::new(calibration))?),
-        None => None,
-    };
-    // The in-memory emulator is recorded by its clock; every other port by its name.
-    let port = match (&s.port, &transport) {
-        (Some(PortSpec::Emulator), _) => "emulator (virtual clock)".to_string(),
-        (_, Some(t)) => t.port().name().to_string(),
+    let transport = s.port.as_ref().map(|p| p.open(robot, calibration)).transpose()?;
+    // The in-memory ports are recorded by their clock; every other port by its name.
+    let port = match (s.port.as_ref().and_then(PortChoice::recorded_name), &transport) {
+        (Some(name), _) => name.to_string(),
+        (None, Some(t)) => t.port().name().to_string(),
         _ => "none".into(),
     };
     let send_unconverged = s.send.send_unconverged;
@@ -113,13 +110,31 @@ pub fn session(
     let result = session.run(plan, s.given, &mut control);
     drop(control);
     let counts = session.counts().clone();
-    session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
+    let (_, transport) = session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
     out.commit()?;
     if let Some(rrd) = rrd {
         crate::export::rerun_file(&out_path, rrd)?;
     }
-    ended(result, &out_path, |summary| print_summary(&out_path, plan, &summary, &counts))
+    let port = transport.as_ref().map(|t| t.port().as_ref());
+    let code = ended(result, &out_path, |summary| {
+        print_summary(&out_path, plan, &summary, &counts)?;
+        if let Some(report) = port.and_then(|p| p.report()) {
+            io::print(&format!("{report}\n"))?;
+        }
+        Ok(())
+    })?;
+    Ok(sim_outcome(port, &out_path).unwrap_or(code))
 }
+
+/// Exit code 4 when the port is a simulator whose robot fell (with the error line saying so).
+pub fn sim_outcome(port: Option<&dyn kokone_ssc32::Port>, out: &Path) -> Option<ExitCode> {
+    let failure = port?.failure()?;
+    io::error(&format!("{failure}; {} holds the run", out.display()));
+    Some(ExitCode::from(SIM_FELL))
+}
+
+/// The exit code of a session whose simulated robot fell.
+pub const SIM_FELL: u8 = 4;
 
 /// How a session or replay that wrote `out` ended: its report printed (exit 0), stopped on
 /// request (exit 130), or an error that says the file holds what was recorded.

@@ -9,7 +9,9 @@ use clap::Args;
 use kokone_model::{Num, Robot};
 use kokone_ssc32::emulator::PtyEmulator;
 use kokone_ssc32::transport::{Direction, FlowControl};
-use kokone_ssc32::{Calibration, EncodeOptions, MotionGuard, Port as _, PortSpec, SpeedPolicy, encode};
+use kokone_ssc32::{Calibration, EncodeOptions, Port as _, PortSpec, SpeedPolicy, encode};
+
+use crate::args::PortChoice;
 use serde::Serialize;
 
 use crate::args::PortArgs;
@@ -100,6 +102,9 @@ struct StandOut {
     /// With the built-in emulator: the bytes it received (equal to `tx_bytes`).
     #[serde(skip_serializing_if = "Option::is_none")]
     emulator_received_bytes: Option<usize>,
+    /// With --sim: the simulator's verdict.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    simulated: Option<String>,
 }
 
 #[derive(Debug, Serialize)]
@@ -117,11 +122,11 @@ pub fn stand(robot: &Robot, calibration: &Calibration, args: &StandArgs) -> anyh
     let frame: Vec<(&str, f64)> = robot.description().all_joints().map(|j| (j.name.as_str(), j.neutral_rad)).collect();
     let options = EncodeOptions { speed_policy: SpeedPolicy::Refuse, ..EncodeOptions::timed(args.time_s) };
     let encoded = encode(calibration, &frame, &[], &options).context("the standing pose cannot be encoded")?;
-    let spec = args
+    let choice = args
         .port
-        .spec(PortSpec::PtyEmulator { flow_control: FlowControl::None })
+        .choice(PortSpec::PtyEmulator { flow_control: FlowControl::None })?
         .context("--no-port: stand has nothing to do without a port")?;
-    let mut t = kokone_ssc32::open(&spec, MotionGuard::new(calibration))?;
+    let mut t = choice.open(robot, calibration)?;
     let version = t.version()?;
     t.send(&encoded.bytes)?;
     t.wait_until_idle(Duration::from_millis(20), Duration::from_secs_f64(args.time_s + 5.0))?;
@@ -142,10 +147,12 @@ pub fn stand(robot: &Robot, calibration: &Calibration, args: &StandArgs) -> anyh
     let all_match = servos.iter().all(|s| s.sent_us / 10 * 10 == s.read_back_us);
     let count = |d: Direction| t.log().iter().filter(|e| e.direction == d).map(|e| e.bytes.len()).sum();
     let out = StandOut {
-        port: match spec {
-            PortSpec::Serial { path, .. } => path,
-            _ => "built-in emulator".into(),
+        port: match choice {
+            PortChoice::Board(PortSpec::Serial { path, .. }) => path,
+            PortChoice::Sim(_) => "simulator".into(),
+            PortChoice::Board(_) => "built-in emulator".into(),
         },
+        simulated: t.port().report(),
         version,
         command: String::from_utf8_lossy(&encoded.bytes).trim_end().to_string(),
         bytes: encoded.bytes.len(),
@@ -156,5 +163,9 @@ pub fn stand(robot: &Robot, calibration: &Calibration, args: &StandArgs) -> anyh
         servos,
     };
     io::print_json(&out)?;
+    if let Some(failure) = t.port().failure() {
+        io::error(&failure);
+        return Ok(ExitCode::from(crate::session::SIM_FELL));
+    }
     Ok(if all_match { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }

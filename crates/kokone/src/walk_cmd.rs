@@ -89,7 +89,7 @@ pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files: Fi
         min_margin_m: s.min_margin_mm / 1000.0,
     };
     let plan = kokone_gait::plan_walk(robot, &params).context("the walk cannot be planned")?;
-    session::session(robot, calibration, &plan, Origin::Walk(params), &s.setup(), files)
+    session::session(robot, calibration, &plan, Origin::Walk(params), &s.setup()?, files)
 }
 
 pub fn run(robot: &Robot, calibration: &Calibration, args: &RunArgs, files: Files) -> anyhow::Result<ExitCode> {
@@ -101,12 +101,12 @@ pub fn run(robot: &Robot, calibration: &Calibration, args: &RunArgs, files: File
     let plan = kokone_gait::plan_keyframes(robot, &file, min_margin_m.unwrap_or(f64::NEG_INFINITY))
         .with_context(|| format!("{} cannot be run", args.targets.display()))?;
     let origin = Origin::Targets { file: Box::new(file), min_margin_m };
-    session::session(robot, calibration, &plan, origin, &args.session.setup(), files)
+    session::session(robot, calibration, &plan, origin, &args.session.setup()?, files)
 }
 
 impl SessionArgs {
-    fn setup(&self) -> Setup<'_> {
-        Setup {
+    fn setup(&self) -> anyhow::Result<Setup<'_>> {
+        Ok(Setup {
             solver: match self.solver.solver_or(SolverArg::Ga) {
                 SolverArg::Analytic => Solver::Analytic,
                 SolverArg::Ga => Solver::Ga(self.solver.ga_options(GaOptions::default())),
@@ -115,9 +115,9 @@ impl SessionArgs {
             rrd: self.rrd.clone(),
             send: self.send.clone(),
             out: self.out.out.clone(),
-            port: self.port.spec(PortSpec::Emulator),
+            port: self.port.choice(PortSpec::Emulator)?,
             progress: self.solver.progress,
             given: None,
-        }
+        })
     }
 }

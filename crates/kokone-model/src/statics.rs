@@ -1,0 +1,150 @@
+//! Statics: the torque each leg servo must give to hold a pose against gravity, and the angle
+//! a compliant servo must be commanded so that it settles at the planned one.
+//!
+//! A stance leg's servo at joint `j` holds up everything on the hip side of that joint (the
+//! hip's masses, the other leg, the stance leg's links above `j`); a swing leg's servo holds the
+//! links below it. In double support the weight is shared between the legs by the lever rule
+//! (the centre of mass's position between the sole centres); that split is statically
+//! indeterminate in truth, an approximation here.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use crate::LEG_JOINTS;
+use crate::frames::{self, MassFrame, Side};
+use crate::robot::{LegJoints, Robot};
+
+/// Standard gravity, m/s².
+pub const GRAVITY_M_S2: f64 = 9.80665;
+
+/// The fraction of the weight each foot carries (right, left): 1 and 0 in single support; in
+/// double support the centre of mass's projection `com_xy` on the segment between the sole
+/// centres, clamped.
+pub fn support_share(com_xy: [f64; 2], right_xy: [f64; 2], left_xy: [f64; 2], right: bool, left: bool) -> [f64; 2] {
+    match (right, left) {
+        (true, false) => [1.0, 0.0],
+        (false, true) => [0.0, 1.0],
+        (false, false) => [0.0, 0.0],
+        (true, true) => {
+            let d = [left_xy[0] - right_xy[0], left_xy[1] - right_xy[1]];
+            let len2 = d[0] * d[0] + d[1] * d[1];
+            if len2 < 1e-12 {
+                return [0.5, 0.5];
+            }
+            let u = (((com_xy[0] - right_xy[0]) * d[0] + (com_xy[1] - right_xy[1]) * d[1]) / len2).clamp(0.0, 1.0);
+            [1.0 - u, u]
+        }
+    }
+}
+
+impl Robot {
+    /// The torque (N·m, on the joint's foot-side link about its axis, positive in the joint's
+    /// positive direction) each leg servo gives to hold the pose `joints` with the hip at
+    /// `world_from_hip`, each leg carrying `share` of the weight ([`support_share`]).
+    pub fn holding_torques_n_m(
+        &self,
+        world_from_hip: &Isometry3<f64>,
+        joints: &[LegJoints; 2],
+        share: [f64; 2],
+    ) -> [LegJoints; 2] {
+        let frames = [self.leg(Side::Right).frames(&joints[0]), self.leg(Side::Left).frames(&joints[1])];
+        // Every mass in the world, tagged by where it hangs: None = the hip, Some((leg, link)).
+        let masses: Vec<(Point3<f64>, f64, Option<(usize, usize)>)> = self
+            .description()
+            .mass
+            .links
+            .iter()
+            .map(|link| {
+                let com: Point3<f64> = frames::vec3(link.com_m).into();
+                match MassFrame::parse(&link.frame) {
+                    Some(MassFrame::LegLink { side, link: i }) => {
+                        let k = usize::from(side == Side::Left);
+                        (world_from_hip * frames[k].hip_from_links[i - 1] * com, link.mass_kg, Some((k, i)))
+                    }
+                    Some(MassFrame::Hip) | None => (world_from_hip * com, link.mass_kg, None),
+                }
+            })
+            .collect();
+        let weight = Vector3::new(0.0, 0.0, -GRAVITY_M_S2);
+        std::array::from_fn(|k| {
+            std::array::from_fn(|j| {
+                // Joint j + 1 turns about z of DH frame j (the base for the first).
+                let parent = if j == 0 { frames[k].hip_from_base } else { frames[k].hip_from_links[j - 1] };
+                let world_from_axis = world_from_hip * parent;
+                let p = world_from_axis.translation.vector;
+                let axis = world_from_axis.rotation * Vector3::z();
+                let moment =
+                    |m: &(Point3<f64>, f64, Option<(usize, usize)>)| (m.0.coords - p).cross(&(weight * m.1)).dot(&axis);
+                // Foot side of joint j + 1: this leg's links j + 1..=6.
+                let foot_side =
+                    |m: &&(Point3<f64>, f64, Option<(usize, usize)>)| m.2.is_some_and(|(leg, i)| leg == k && i > j);
+                let on_foot_side: f64 = masses.iter().filter(foot_side).map(moment).sum();
+                let on_hip_side: f64 = masses.iter().filter(|m| !foot_side(m)).map(moment).sum();
+                // Standing, the foot side is held by the floor and the servo holds the hip side
+                // (its reaction on the foot side is the moment itself); swinging, it holds the
+                // foot side against its moment.
+                share[k] * on_hip_side - (1.0 - share[k]) * on_foot_side
+            })
+        })
+    }
+
+    /// The joints to command so that servos of stiffness `stiffness_n_m_per_rad` (the torque
+    /// per radian of error) settle at `joints` under the holding torques, clamped to the ranges.
+    pub fn droop_compensated(
+        &self,
+        world_from_hip: &Isometry3<f64>,
+        joints: &[LegJoints; 2],
+        share: [f64; 2],
+        stiffness_n_m_per_rad: f64,
+    ) -> [LegJoints; 2] {
+        let torques = self.holding_torques_n_m(world_from_hip, joints, share);
+        std::array::from_fn(|k| {
+            let leg = self.leg(if k == 0 { Side::Right } else { Side::Left });
+            std::array::from_fn(|j| {
+                let spec = &leg.joints[j];
+                (joints[k][j] + torques[k][j] / stiffness_n_m_per_rad).clamp(spec.min_rad, spec.max_rad)
+            })
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shares_follow_the_lever_rule() {
+        assert_eq!(support_share([0.0, 0.0], [0.0, -1.0], [0.0, 1.0], true, true), [0.5, 0.5]);
+        assert_eq!(support_share([0.0, -0.5], [0.0, -1.0], [0.0, 1.0], true, true), [0.75, 0.25]);
+        assert_eq!(support_share([0.0, 3.0], [0.0, -1.0], [0.0, 1.0], true, true), [0.0, 1.0]);
+        assert_eq!(support_share([9.0, 9.0], [0.0, -1.0], [0.0, 1.0], true, false), [1.0, 0.0]);
+    }
+
+    #[test]
+    fn standing_straight_on_both_feet_the_pitch_servos_hold_nothing_sideways() {
+        let robot = Robot::kokone();
+        let q = [robot.leg(Side::Right).neutral(), robot.leg(Side::Left).neutral()];
+        let t = robot.holding_torques_n_m(&robot.standing_world_from_hip(), &q, [0.5, 0.5]);
+        // Upright and straight, the CoM is over the hips: the pitch axes (y) see no moment from
+        // masses on the mid-plane x = 0 only if they are on it; the hip-side CoM is at x = 0.
+        for k in 0..2 {
+            assert!(t[k][2].abs() < 1e-9, "hip pitch {k}: {}", t[k][2]);
+        }
+        // The hip-roll servos hold the body sideways: equal and opposite for the two legs.
+        assert!((t[0][0] + t[1][0]).abs() < 1e-9, "{t:?}");
+    }
+
+    #[test]
+    fn on_one_foot_the_stance_hip_roll_carries_the_body_and_the_swing_leg_hangs() {
+        let robot = Robot::kokone();
+        let q = [robot.leg(Side::Right).neutral(), robot.leg(Side::Left).neutral()];
+        let hip = robot.standing_world_from_hip();
+        let t = robot.holding_torques_n_m(&hip, &q, [1.0, 0.0]);
+        // About the right hip-roll axis (y = −2.25 cm): the hip's 0.75 kg at 2.25 cm and the
+        // left leg's 0.225 kg at 4.5 cm.
+        let expected = (0.75 * 0.0225 + 0.225 * 0.045) * GRAVITY_M_S2;
+        assert!((t[0][0].abs() - expected).abs() < 0.05 * expected, "{} vs {expected}", t[0][0]);
+        // The swinging left leg hangs straight below its axes: nothing to hold about pitch.
+        assert!(t[1][2].abs() < 1e-3, "{t:?}");
+        let _ = LEG_JOINTS;
+    }
+}

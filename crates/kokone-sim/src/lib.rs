@@ -1,0 +1,476 @@
+//! A physics Kokone: the robot of the description as a rapier3d multibody (reduced coordinates)
+//! on a floor, each joint driven by a hobby-servo model that follows the pulse the SSC-32 board
+//! outputs at that instant, so a simulation is driven by the bytes on the wire, like the robot.
+//!
+//! - [`Sim`] is the physics: the hip body (pelvis, torso, head and arms lumped at their masses,
+//!   as the description's mass model does) as the free root, six links per leg from the DH
+//!   model, revolute joints at the DH axes, soles as boxes of the description's size, shins as
+//!   capsules, the torso as a box. Contacts: soles with the floor and with each other, shins with
+//!   each other, torso and shins with the floor. Fixed time step, no threads: deterministic.
+//! - [`ServoModel`] is the servo (stall torque, no-load speed, compliance, deadband, damping,
+//!   rotor inertia), [`SimOptions`] the rest (friction, a mass scale, an initial tilt).
+//! - [`SimPort`] is an SSC-32 port: the board model on a virtual clock with the physics stepped
+//!   along it; it yields the `/sim/state`, `/sim/tf` and `/sim/verdict` records.
+//!
+//! Everything is a pure function of the robot, the options and the bytes received.
+
+use kokone_model::{LEG_JOINTS, Robot, Side};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rapier3d_f64::prelude::*;
+use serde::{Deserialize, Serialize};
+
+mod port;
+mod servo;
+mod state;
+
+pub use port::SimPort;
+pub use servo::ServoModel;
+pub use state::{SimState, Verdict, hold};
+
+/// Everything the simulator refuses.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// A model figure outside its physical range.
+    #[error("simulator option {field} = {value} is outside its physical range {min}..={max}")]
+    OutOfRange {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// Smallest accepted.
+        min: f64,
+        /// Largest accepted.
+        max: f64,
+    },
+    /// The robot description cannot be built as a body.
+    #[error("the robot description cannot be simulated: {problem}")]
+    Robot {
+        /// What is wrong.
+        problem: String,
+    },
+}
+
+/// The simulation's options besides the servo.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimOptions {
+    /// The servo of every joint.
+    pub servo: ServoModel,
+    /// Coulomb friction of the soles on the floor (and on each other).
+    pub friction: f64,
+    /// Every mass and inertia times this.
+    pub mass_scale: f64,
+    /// The robot starts rotated by this about the front edge of its soles (positive: leaning
+    /// forward), radians.
+    pub initial_pitch_rad: f64,
+    /// Physics time step, seconds.
+    pub dt_s: f64,
+    /// Substeps of the solver per step (rapier's `num_solver_iterations`); each recomputes the
+    /// multibody's mass matrix, the cost of a step.
+    pub substeps: usize,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        // Step 5 ms with one substep: 77× real time on one core, and the sanity cases' verdicts
+        // and largest tilts agree with 1 ms × 4 substeps within 0.3° (tests/sanity.rs).
+        // Friction 0.8: rubber-soled hobby feet on a table top (0.6–1.0 measured for rubber on
+        // wood and laminate); the sweep in BENCHMARKS.md varies it.
+        SimOptions {
+            servo: ServoModel::default(),
+            friction: 0.8,
+            mass_scale: 1.0,
+            initial_pitch_rad: 0.0,
+            dt_s: 0.005,
+            substeps: 1,
+        }
+    }
+}
+
+impl SimOptions {
+    /// Checks every option.
+    pub fn validate(&self) -> Result<(), SimError> {
+        self.servo.validate()?;
+        let check = |field: &'static str, value: f64, min: f64, max: f64| {
+            if value.is_finite() && (min..=max).contains(&value) {
+                Ok(())
+            } else {
+                Err(SimError::OutOfRange { field, value, min, max })
+            }
+        };
+        check("friction", self.friction, 0.05, 3.0)?;
+        check("mass_scale", self.mass_scale, 0.2, 5.0)?;
+        check("initial_pitch_rad", self.initial_pitch_rad, -1.0, 1.0)?;
+        check("dt_s", self.dt_s, 1e-4, 0.005)?;
+        check("substeps", self.substeps as f64, 1.0, 16.0)?;
+        Ok(())
+    }
+}
+
+/// Collision groups: what touches what.
+const FLOOR: Group = Group::GROUP_1;
+const SOLE: Group = Group::GROUP_2;
+const SHIN: Group = Group::GROUP_3;
+const TORSO: Group = Group::GROUP_4;
+
+/// One simulated joint: its multibody link and its neutral angle (the joint's zero).
+#[derive(Debug, Clone)]
+struct SimJoint {
+    name: String,
+    body: RigidBodyHandle,
+    joint: MultibodyJointHandle,
+    neutral_rad: f64,
+}
+
+/// The physics world of one robot.
+pub struct Sim {
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    impulse_joints: ImpulseJointSet,
+    multibody_joints: MultibodyJointSet,
+    pipeline: PhysicsPipeline,
+    islands: IslandManager,
+    broad_phase: DefaultBroadPhase,
+    narrow_phase: NarrowPhase,
+    ccd: CCDSolver,
+    soft_bodies: SoftBodySet,
+    parameters: IntegrationParameters,
+    options: SimOptions,
+    hip: RigidBodyHandle,
+    /// Right leg 0..6, left leg 6..12, hip to ankle.
+    joints: Vec<SimJoint>,
+    soles: [ColliderHandle; 2],
+    floor: ColliderHandle,
+    torso: ColliderHandle,
+    commanded_rad: [f64; 2 * LEG_JOINTS],
+    torque_n_m: [f64; 2 * LEG_JOINTS],
+    time_s: f64,
+    sole_half_m: [f64; 3],
+}
+
+impl std::fmt::Debug for Sim {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Sim").field("time_s", &self.time_s).field("options", &self.options).finish_non_exhaustive()
+    }
+}
+
+fn pose(iso: &Isometry3<f64>) -> Pose {
+    Pose::from(*iso)
+}
+
+fn iso(p: &Pose) -> Isometry3<f64> {
+    Isometry3::from(*p)
+}
+
+fn v(x: &Vector3<f64>) -> Vector {
+    Vector::new(x.x, x.y, x.z)
+}
+
+/// Principal inertia of a solid box of full sizes `s` and mass `m`.
+fn box_inertia(m: f64, s: [f64; 3]) -> Vector {
+    Vector::new(
+        m * (s[1] * s[1] + s[2] * s[2]) / 12.0,
+        m * (s[0] * s[0] + s[2] * s[2]) / 12.0,
+        m * (s[0] * s[0] + s[1] * s[1]) / 12.0,
+    )
+}
+
+impl Sim {
+    /// The robot standing in its neutral stance on the floor (tilted by
+    /// [`SimOptions::initial_pitch_rad`]), every servo holding its neutral angle.
+    pub fn new(robot: &Robot, options: SimOptions) -> Result<Sim, SimError> {
+        options.validate()?;
+        let description = robot.description();
+        let foot = &description.foot;
+        let sole_thickness_m = 0.004;
+        let sole_half_m = [foot.length_m / 2.0, foot.width_m / 2.0, sole_thickness_m / 2.0];
+        if !(foot.length_m > 0.0 && foot.width_m > 0.0) {
+            return Err(SimError::Robot { problem: "the foot's sole has no area".into() });
+        }
+        let neutral = [robot.leg(Side::Right).neutral(), robot.leg(Side::Left).neutral()];
+        // The sole's bottom face at z = 0: the foot frame's origin is the sole point.
+        let hip_height_m = robot.neutral_hip_height_m() + sole_thickness_m;
+        // Tilt about the soles' front edge.
+        let edge_x_m = foot.sole_centre_in_foot_m[0] + foot.length_m / 2.0;
+        let tilt = Isometry3::translation(edge_x_m, 0.0, 0.0)
+            * Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&Vector3::y_axis(), options.initial_pitch_rad),
+            )
+            * Isometry3::translation(-edge_x_m, 0.0, 0.0);
+        let world_from_hip = tilt * Isometry3::translation(0.0, 0.0, hip_height_m);
+        let mut bodies = RigidBodySet::new();
+        let mut colliders = ColliderSet::new();
+        let mut multibody_joints = MultibodyJointSet::new();
+        let groups = |member: Group, filter: Group| InteractionGroups::new(member, filter, InteractionTestMode::And);
+        let floor = colliders.insert(
+            ColliderBuilder::halfspace(nalgebra::Unit::new_unchecked(Vector::Z))
+                .friction(options.friction)
+                .collision_groups(groups(FLOOR, SOLE | SHIN | TORSO)),
+        );
+        // The hip body: every mass of the hip frame, each part a solid box about its centre.
+        let scale = options.mass_scale;
+        let mut hip_mass = 0.0;
+        let mut hip_com = Vector3::zeros();
+        let parts: Vec<_> = description.mass.links.iter().filter(|l| l.frame == "hip").collect();
+        for part in &parts {
+            hip_mass += part.mass_kg * scale;
+            hip_com += Vector3::from(part.com_m) * part.mass_kg * scale;
+        }
+        if hip_mass <= 0.0 {
+            return Err(SimError::Robot { problem: "the hip frame carries no mass".into() });
+        }
+        hip_com /= hip_mass;
+        let mut hip_inertia = Vector::ZERO;
+        for part in &parts {
+            let m = part.mass_kg * scale;
+            let size = if part.name == "torso" { [0.08, 0.10, 0.12] } else { [0.04, 0.04, 0.04] };
+            let d = Vector3::from(part.com_m) - hip_com;
+            hip_inertia += box_inertia(m, size)
+                + Vector::new(m * (d.y * d.y + d.z * d.z), m * (d.x * d.x + d.z * d.z), m * (d.x * d.x + d.y * d.y));
+        }
+        let hip = bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .pose(pose(&world_from_hip))
+                .additional_mass_properties(MassProperties::new(v(&hip_com), hip_mass, hip_inertia))
+                .can_sleep(false),
+        );
+        let torso = colliders.insert_with_parent(
+            ColliderBuilder::cuboid(0.04, 0.05, 0.06)
+                .translation(Vector::new(0.0, 0.0, 0.075))
+                .density(0.0)
+                .collision_groups(groups(TORSO, FLOOR)),
+            hip,
+            &mut bodies,
+        );
+        let mut joints = Vec::new();
+        let mut soles = Vec::new();
+        for (k, side) in Side::BOTH.into_iter().enumerate() {
+            let leg = robot.leg(side);
+            let frames = leg.frames(&neutral[k]);
+            let mut parent = hip;
+            let mut world_from_parent_frame = world_from_hip * frames.hip_from_base;
+            for i in 0..LEG_JOINTS {
+                let link_name = format!("{side}_leg_link{}", i + 1);
+                let world_from_link = world_from_hip * frames.hip_from_links[i];
+                let (mut m, mut com) = (0.0, Vector3::zeros());
+                for part in description.mass.links.iter().filter(|l| l.frame == link_name) {
+                    m += part.mass_kg * scale;
+                    com += Vector3::from(part.com_m) * part.mass_kg * scale;
+                }
+                if m <= 0.0 {
+                    return Err(SimError::Robot { problem: format!("{link_name} carries no mass") });
+                }
+                com /= m;
+                let length_m = leg.dh[i].a_m.abs().max(0.02);
+                let inertia = box_inertia(m, [length_m, 0.025, 0.025]);
+                let body = bodies.insert(
+                    RigidBodyBuilder::dynamic()
+                        .pose(pose(&world_from_link))
+                        .additional_mass_properties(MassProperties::new(v(&com), m, inertia))
+                        .can_sleep(false),
+                );
+                // The joint turns about z of the previous DH frame; its frame's x is that axis.
+                let world_from_joint = world_from_parent_frame
+                    * Isometry3::from_parts(
+                        Translation3::identity(),
+                        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -std::f64::consts::FRAC_PI_2),
+                    );
+                let world_from_parent = iso(bodies[parent].position());
+                let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
+                    .local_frame1(pose(&(world_from_parent.inverse() * world_from_joint)))
+                    .local_frame2(pose(&(world_from_link.inverse() * world_from_joint)))
+                    .motor_model(JointAxis::AngX, MotorModel::ForceBased)
+                    .motor_position(JointAxis::AngX, 0.0, options.servo.stiffness_n_m_per_rad(), 0.0)
+                    .motor_max_force(JointAxis::AngX, options.servo.stall_torque_n_m)
+                    .contacts_enabled(false)
+                    .build();
+                let handle = multibody_joints
+                    .insert(parent, body, joint, true)
+                    .ok_or_else(|| SimError::Robot { problem: format!("{link_name} cannot join the body") })?;
+                joints.push(SimJoint {
+                    name: leg.joints[i].name.clone(),
+                    body,
+                    joint: handle,
+                    neutral_rad: neutral[k][i],
+                });
+                // Shin: a capsule along link 4 (the shank, DH x from the ankle to the knee).
+                if i == 3 {
+                    let a = leg.dh[i].a_m;
+                    colliders.insert_with_parent(
+                        ColliderBuilder::capsule_x(a.abs() * 0.35, 0.011)
+                            .translation(Vector::new(-a / 2.0, 0.0, 0.0))
+                            .density(0.0)
+                            .collision_groups(groups(SHIN, SHIN | FLOOR)),
+                        body,
+                        &mut bodies,
+                    );
+                }
+                // Sole: a box below the foot frame (link 6 is the foot frame turned by
+                // body_from_dh; place it in the foot frame's terms).
+                if i == LEG_JOINTS - 1 {
+                    let link_from_foot = world_from_link.inverse() * world_from_hip * frames.hip_from_foot;
+                    let centre = link_from_foot
+                        * Point3::new(foot.sole_centre_in_foot_m[0], foot.sole_centre_in_foot_m[1], -sole_half_m[2]);
+                    let collider = ColliderBuilder::cuboid(sole_half_m[0], sole_half_m[1], sole_half_m[2])
+                        .position(pose(&Isometry3::from_parts(
+                            Translation3::from(centre.coords),
+                            link_from_foot.rotation,
+                        )))
+                        .density(0.0)
+                        .friction(options.friction)
+                        .collision_groups(groups(SOLE, SOLE | FLOOR));
+                    soles.push(colliders.insert_with_parent(collider, body, &mut bodies));
+                }
+                parent = body;
+                world_from_parent_frame = world_from_link;
+            }
+        }
+        let mut sim = Sim {
+            bodies,
+            colliders,
+            impulse_joints: ImpulseJointSet::new(),
+            multibody_joints,
+            pipeline: PhysicsPipeline::new(),
+            islands: IslandManager::new(),
+            broad_phase: DefaultBroadPhase::new(),
+            narrow_phase: NarrowPhase::new(),
+            ccd: CCDSolver::new(),
+            soft_bodies: SoftBodySet::new(),
+            parameters: {
+                let mut p = IntegrationParameters { dt: options.dt_s, ..IntegrationParameters::default() };
+                p.num_solver_iterations = options.substeps;
+                p
+            },
+            options,
+            hip,
+            commanded_rad: std::array::from_fn(|j| neutral[j / LEG_JOINTS][j % LEG_JOINTS]),
+            joints,
+            soles: [soles[0], soles[1]],
+            floor,
+            torso,
+            torque_n_m: [0.0; 2 * LEG_JOINTS],
+            time_s: 0.0,
+            sole_half_m,
+        };
+        if let Some(&first) = sim.joints.first().map(|j| &j.joint)
+            && let Some((mb, _)) = sim.multibody_joints.get_mut(first)
+        {
+            mb.set_self_contacts_enabled(true);
+        }
+        Ok(sim)
+    }
+
+    /// Simulated time, seconds.
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    /// The options it runs with.
+    pub fn options(&self) -> &SimOptions {
+        &self.options
+    }
+
+    /// The joint names, right leg then left, hip to ankle.
+    pub fn joint_names(&self) -> Vec<&str> {
+        self.joints.iter().map(|j| j.name.as_str()).collect()
+    }
+
+    /// Sets what a servo is commanded to (by name; unknown names are not simulated joints).
+    pub fn command(&mut self, joint: &str, angle_rad: f64) -> bool {
+        match self.joints.iter().position(|j| j.name == joint) {
+            Some(i) => {
+                self.commanded_rad[i] = angle_rad;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Every joint's measured angle (the description's convention), right leg then left.
+    pub fn joint_angles_rad(&self) -> [f64; 2 * LEG_JOINTS] {
+        std::array::from_fn(|i| self.joint_coordinate(i).0 + self.joints[i].neutral_rad)
+    }
+
+    /// Joint `i`'s coordinate from its zero (the neutral angle) and its speed.
+    fn joint_coordinate(&self, i: usize) -> (f64, f64) {
+        let Some((mb, link_id)) = self.multibody_joints.get(self.joints[i].joint) else { return (0.0, 0.0) };
+        let Some(link) = mb.link(link_id) else { return (0.0, 0.0) };
+        let angle = link.joint().coords()[3];
+        let speed = mb.joint_velocity(link).iter().next().copied().unwrap_or(0.0);
+        (angle, speed)
+    }
+
+    /// One physics step: every servo's torque from its command, then the world.
+    pub fn step(&mut self) {
+        let servo = self.options.servo;
+        let kp = servo.stiffness_n_m_per_rad();
+        for i in 0..self.joints.len() {
+            let (angle, speed) = self.joint_coordinate(i);
+            let target = self.commanded_rad[i] - self.joints[i].neutral_rad;
+            let error = target - angle;
+            let drive = error.abs() > servo.deadband_rad;
+            let available = servo.available_torque_n_m(error, speed);
+            let wanted = if drive { kp * error } else { 0.0 } - servo.damping_n_m_s_per_rad * speed;
+            self.torque_n_m[i] = wanted.clamp(-available, available);
+            if let Some((mb, link_id)) = self.multibody_joints.get_mut(self.joints[i].joint)
+                && let Some(link) = mb.link_mut(link_id)
+            {
+                let joint = &mut link.joint.data;
+                joint.set_motor(
+                    JointAxis::AngX,
+                    if drive { target } else { angle },
+                    0.0,
+                    kp,
+                    servo.damping_n_m_s_per_rad,
+                );
+                joint.set_motor_max_force(JointAxis::AngX, available);
+            }
+        }
+        if self.time_s == 0.0 {
+            // Rotor inertia (armature) once the multibody has its degrees of freedom.
+            self.set_armature();
+        }
+        self.pipeline.step(
+            Vector::new(0.0, 0.0, -9.81),
+            &self.parameters,
+            &mut self.islands,
+            &mut self.broad_phase,
+            &mut self.narrow_phase,
+            &mut self.bodies,
+            &mut self.colliders,
+            &mut self.impulse_joints,
+            &mut self.multibody_joints,
+            &mut self.soft_bodies,
+            &mut self.ccd,
+            &(),
+            &(),
+        );
+        self.time_s += self.options.dt_s;
+    }
+
+    fn set_armature(&mut self) {
+        let armature = self.options.servo.rotor_inertia_kg_m2;
+        for joint in &self.joints {
+            if let Some((mb, link_id)) = self.multibody_joints.get_mut(joint.joint) {
+                let Some(link) = mb.link(link_id) else { continue };
+                let (start, n) = (link.assembly_id(), link.joint().ndofs());
+                let dofs = mb.armature_mut();
+                for d in start..(start + n).min(dofs.len()) {
+                    dofs[d] = armature;
+                }
+            }
+        }
+    }
+
+    /// The hip in the world.
+    pub fn world_from_hip(&self) -> Isometry3<f64> {
+        iso(self.bodies[self.hip].position())
+    }
+
+    /// A joint's link (DH frame) in the world.
+    pub fn world_from_link(&self, side: Side, link: usize) -> Isometry3<f64> {
+        let k = if side == Side::Right { 0 } else { LEG_JOINTS };
+        iso(self.bodies[self.joints[k + link - 1].body].position())
+    }
+}

@@ -1,0 +1,280 @@
+//! The simulator as an SSC-32 port: the board model on a virtual clock, and the physics stepped
+//! along it. At every physics step each servo is commanded the pulse the board outputs at that
+//! instant (the board interpolates group moves frame by frame, as the real one), through the
+//! calibration; a servo that has had no pulse yet holds its neutral angle.
+
+use std::collections::VecDeque;
+use std::time::Duration;
+
+use kokone_log::foxglove::{FrameTransform, FrameTransforms, Quaternion, Time, Vector3 as FoxVector3};
+use kokone_model::{LEG_JOINTS, Robot, Side, frames};
+use kokone_ssc32::board::Board;
+use kokone_ssc32::{BYTE_TIME, Calibration, Port, PortRecord, Ssc32Error};
+use nalgebra::{Isometry3, Quaternion as NaQuaternion, Translation3, UnitQuaternion};
+
+use crate::state::Judge;
+use crate::{Sim, SimError, SimOptions, SimState, Verdict};
+
+/// How often the port records the state.
+const STATE_PERIOD: Duration = Duration::from_millis(10);
+
+/// A servo the board drives and the physics simulates.
+#[derive(Debug, Clone)]
+struct Servo {
+    channel: u8,
+    joint: String,
+    zero_pulse_width_us: f64,
+    direction: f64,
+    us_per_rad: f64,
+}
+
+/// The simulated robot behind an SSC-32, on a virtual clock.
+#[derive(Debug)]
+pub struct SimPort {
+    board: Board,
+    now: Duration,
+    pending: VecDeque<u8>,
+    sim: Sim,
+    robot: Robot,
+    servos: Vec<Servo>,
+    steps: u64,
+    dt: Duration,
+    next_state: Duration,
+    judge: Judge,
+    records: Vec<PortRecord>,
+    planned_hip_travel_m: Option<[f64; 2]>,
+    verdict: Option<Verdict>,
+}
+
+impl SimPort {
+    /// The robot standing in its neutral stance, the board freshly powered, at time 0.
+    pub fn new(robot: &Robot, calibration: &Calibration, options: SimOptions) -> Result<SimPort, SimError> {
+        let sim = Sim::new(robot, options)?;
+        let simulated = sim.joint_names();
+        let servos = calibration
+            .servos()
+            .iter()
+            .filter(|s| simulated.contains(&s.joint.as_str()))
+            .map(|s| Servo {
+                channel: s.channel,
+                joint: s.joint.clone(),
+                zero_pulse_width_us: s.zero_pulse_width_us,
+                direction: f64::from(s.direction),
+                us_per_rad: s.us_per_rad,
+            })
+            .collect::<Vec<_>>();
+        if servos.len() != simulated.len() {
+            return Err(SimError::Robot {
+                problem: format!(
+                    "the calibration drives {} of the {} leg joints; every leg joint needs a servo",
+                    servos.len(),
+                    simulated.len()
+                ),
+            });
+        }
+        let dt = Duration::from_secs_f64(options.dt_s);
+        Ok(SimPort {
+            board: Board::new(),
+            now: Duration::ZERO,
+            pending: VecDeque::new(),
+            sim,
+            robot: robot.clone(),
+            servos,
+            steps: 0,
+            dt,
+            next_state: Duration::ZERO,
+            judge: Judge::new(),
+            records: Vec::new(),
+            planned_hip_travel_m: None,
+            verdict: None,
+        })
+    }
+
+    /// The physics.
+    pub fn sim(&self) -> &Sim {
+        &self.sim
+    }
+
+    /// The board.
+    pub fn board(&self) -> &Board {
+        &self.board
+    }
+
+    /// Tells the verdict how far the plan moves the hip (x, y), metres.
+    pub fn set_planned_hip_travel(&mut self, travel_m: [f64; 2]) {
+        self.planned_hip_travel_m = Some(travel_m);
+    }
+
+    /// The verdict so far (final after `take_records(true)`).
+    pub fn verdict(&self) -> Verdict {
+        self.verdict.clone().unwrap_or_else(|| self.judge.verdict(self.sim.options(), self.planned_hip_travel_m))
+    }
+
+    /// Steps the physics up to `t`, commanding the servos from the board and recording the state
+    /// every 10 ms.
+    fn advance_to(&mut self, t: Duration) {
+        loop {
+            let sim_now = self.dt * u32::try_from(self.steps).unwrap_or(u32::MAX);
+            if sim_now >= self.next_state {
+                self.record_state(sim_now);
+                self.next_state += STATE_PERIOD;
+            }
+            if sim_now + self.dt > t {
+                return;
+            }
+            for servo in &self.servos {
+                if let Some(pulse) = self.board.pulse_width_us(servo.channel, sim_now) {
+                    let angle = (pulse - servo.zero_pulse_width_us) / (servo.direction * servo.us_per_rad);
+                    self.sim.command(&servo.joint, angle);
+                }
+            }
+            self.sim.step();
+            self.steps += 1;
+        }
+    }
+
+    fn record_state(&mut self, at: Duration) {
+        let state = self.sim.state();
+        self.judge.observe(&state, [self.sim.sole_centre_m(Side::Right), self.sim.sole_centre_m(Side::Left)]);
+        let tf = self.transforms(&state, at);
+        if let (Ok(state_json), Ok(tf_json)) = (serde_json::to_vec(&state), serde_json::to_vec(&tf)) {
+            self.records.push(PortRecord { topic: "/sim/state", time: at, json: state_json });
+            self.records.push(PortRecord { topic: "/sim/tf", time: at, json: tf_json });
+        }
+    }
+
+    /// `/sim/tf`: world → sim/hip → each leg's chain → sim/<side>_foot, from the measured angles.
+    fn transforms(&self, state: &SimState, at: Duration) -> FrameTransforms {
+        let time = Time::from_nanos(u64::try_from(at.as_nanos()).unwrap_or(u64::MAX));
+        let prefixed = |name: &str| format!("sim/{name}");
+        let transform = |parent: String, child: String, p: &Isometry3<f64>| {
+            let q = p.rotation.coords;
+            FrameTransform {
+                timestamp: time,
+                parent_frame_id: parent,
+                child_frame_id: child,
+                translation: FoxVector3 { x: p.translation.x, y: p.translation.y, z: p.translation.z },
+                rotation: Quaternion { x: q.x, y: q.y, z: q.z, w: q.w },
+            }
+        };
+        let [x, y, z, w] = state.hip_orientation_xyzw;
+        let world_from_hip = Isometry3::from_parts(
+            Translation3::from(nalgebra::Vector3::from(state.hip_position_m)),
+            UnitQuaternion::from_quaternion(NaQuaternion::new(w, x, y, z)),
+        );
+        let mut transforms = vec![transform(frames::WORLD.into(), prefixed(frames::HIP), &world_from_hip)];
+        for (k, side) in Side::BOTH.into_iter().enumerate() {
+            let q: [f64; LEG_JOINTS] = std::array::from_fn(|i| state.measured_rad[k * LEG_JOINTS + i]);
+            let f = self.robot.leg(side).frames(&q);
+            let base = prefixed(&frames::leg_base_frame(side));
+            transforms.push(transform(prefixed(frames::HIP), base.clone(), &f.hip_from_base));
+            let (mut parent_name, mut parent) = (base, f.hip_from_base);
+            for (i, link) in f.hip_from_links.iter().enumerate() {
+                let name = prefixed(&frames::leg_link_frame(side, i + 1));
+                transforms.push(transform(parent_name, name.clone(), &(parent.inverse() * link)));
+                parent_name = name;
+                parent = *link;
+            }
+            transforms.push(transform(
+                parent_name,
+                prefixed(&frames::foot_frame(side)),
+                &(parent.inverse() * f.hip_from_foot),
+            ));
+        }
+        FrameTransforms { transforms }
+    }
+}
+
+impl Port for SimPort {
+    fn name(&self) -> &str {
+        "simulator (virtual clock)"
+    }
+
+    fn write_bytes(&mut self, bytes: &[u8]) -> Result<(), Ssc32Error> {
+        for &b in bytes {
+            self.now += BYTE_TIME;
+            self.advance_to(self.now);
+            let answer = self.board.receive(&[b], self.now);
+            self.pending.extend(answer);
+        }
+        Ok(())
+    }
+
+    fn read_bytes(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, Ssc32Error> {
+        if self.pending.is_empty() {
+            self.now += timeout;
+            self.advance_to(self.now);
+            return Ok(0);
+        }
+        let n = buf.len().min(self.pending.len());
+        for slot in buf.iter_mut().take(n) {
+            *slot = self.pending.pop_front().unwrap_or_default();
+            self.now += BYTE_TIME;
+        }
+        self.advance_to(self.now);
+        Ok(n)
+    }
+
+    fn now(&self) -> Duration {
+        self.now
+    }
+
+    fn wait(&mut self, dt: Duration) {
+        self.now += dt;
+        self.advance_to(self.now);
+    }
+
+    fn is_real_time(&self) -> bool {
+        false
+    }
+
+    fn emulator_received(&self) -> Option<Vec<u8>> {
+        Some(self.board.received_bytes())
+    }
+
+    fn take_records(&mut self, end: bool) -> Vec<PortRecord> {
+        if end && self.verdict.is_none() {
+            let verdict = self.judge.verdict(self.sim.options(), self.planned_hip_travel_m);
+            if let Ok(json) = serde_json::to_vec(&verdict) {
+                self.records.push(PortRecord { topic: "/sim/verdict", time: self.now, json });
+            }
+            self.verdict = Some(verdict);
+        }
+        std::mem::take(&mut self.records)
+    }
+
+    fn failure(&self) -> Option<String> {
+        let v = self.verdict();
+        v.fell.then(|| {
+            format!(
+                "the simulated robot fell at {:.2} s (largest tilt {:.1}°); see /sim/verdict and /sim/state",
+                v.fell_at_s.unwrap_or(v.duration_s),
+                v.max_tilt_rad.to_degrees()
+            )
+        })
+    }
+
+    fn report(&self) -> Option<String> {
+        let v = self.verdict();
+        let planned = v
+            .planned_hip_travel_m
+            .map_or(String::new(), |p| format!(" (planned {:.1}, {:.1} cm)", p[0] * 100.0, p[1] * 100.0));
+        Some(format!(
+            "simulated: {} after {:.2} s; largest tilt {:.1}°, hip travel {:.1}, {:.1} cm{planned}, largest torque {:.0}% of stall ({}), foot slip {:.1} mm, centre of pressure inside the support {:.0}% of the time{}",
+            if v.fell { format!("FELL at {:.2} s", v.fell_at_s.unwrap_or(v.duration_s)) } else { "stood".into() },
+            v.duration_s,
+            v.max_tilt_rad.to_degrees(),
+            v.hip_travel_m[0] * 100.0,
+            v.hip_travel_m[1] * 100.0,
+            v.max_torque_ratio * 100.0,
+            v.max_torque_joint,
+            v.max_foot_slip_m * 1000.0,
+            v.cop_inside_fraction * 100.0,
+            if v.soles_touched { "; the soles touched" } else { "" },
+        ))
+    }
+
+    fn expect_hip_travel(&mut self, travel_m: [f64; 2]) {
+        self.set_planned_hip_travel(travel_m);
+    }
+}

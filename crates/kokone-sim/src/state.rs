@@ -1,0 +1,347 @@
+//! What the simulation reports: the state at an instant (`/sim/state`) and the verdict of a
+//! whole run (`/sim/verdict`).
+
+use kokone_model::Side;
+use nalgebra::{Point3, Vector3};
+use rapier3d_f64::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::{Sim, iso};
+
+/// The simulated robot at one instant (`/sim/state`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimState {
+    /// Simulated time, seconds.
+    pub time_s: f64,
+    /// The hip's position in the world, metres.
+    pub hip_position_m: [f64; 3],
+    /// The hip's orientation (x, y, z, w).
+    pub hip_orientation_xyzw: [f64; 4],
+    /// Angle of the hip's z axis from the vertical, radians.
+    pub tilt_rad: f64,
+    /// The joints, right leg then left, hip to ankle.
+    pub joint_names: Vec<String>,
+    /// Measured joint angles, radians.
+    pub measured_rad: Vec<f64>,
+    /// Commanded joint angles (the board's pulse at this instant through the calibration).
+    pub commanded_rad: Vec<f64>,
+    /// Servo torques, N·m.
+    pub torque_n_m: Vec<f64>,
+    /// Torque ÷ stall torque per servo (1 = saturated).
+    pub torque_ratio: Vec<f64>,
+    /// Whether each sole touches the floor: right, left.
+    pub sole_contact: [bool; 2],
+    /// Whether the soles touch each other.
+    pub soles_touch: bool,
+    /// Whether anything but a sole touches the floor.
+    pub body_on_floor: bool,
+    /// The centre of pressure on the floor (world, metres); absent in the air.
+    pub centre_of_pressure_m: Option<[f64; 2]>,
+    /// The vertical floor reaction, newtons.
+    pub floor_force_n: f64,
+    /// The centre of mass in the world, metres.
+    pub centre_of_mass_m: [f64; 3],
+    /// Whether the centre of pressure lies inside a sole in contact.
+    pub cop_in_support: bool,
+}
+
+/// The verdict of a whole simulated run (`/sim/verdict`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Verdict {
+    /// Whether the robot fell (tilt beyond `fall_tilt_rad`, or the body on the floor).
+    pub fell: bool,
+    /// When it fell, seconds of simulated time.
+    pub fell_at_s: Option<f64>,
+    /// The tilt that counts as a fall, radians.
+    pub fall_tilt_rad: f64,
+    /// The largest tilt of the hip from upright, radians.
+    pub max_tilt_rad: f64,
+    /// Simulated time, seconds.
+    pub duration_s: f64,
+    /// Hip travel in the floor plane, start to end, simulated, metres (x, y).
+    pub hip_travel_m: [f64; 2],
+    /// The planned hip travel (x, y), metres, when the session told the port its plan.
+    pub planned_hip_travel_m: Option<[f64; 2]>,
+    /// The largest servo torque ÷ stall.
+    pub max_torque_ratio: f64,
+    /// The servo that needed it.
+    pub max_torque_joint: String,
+    /// Largest slip of a sole on the floor while it carried weight, metres.
+    pub max_foot_slip_m: f64,
+    /// Fraction of the time with floor contact during which the centre of pressure was inside
+    /// a sole in contact.
+    pub cop_inside_fraction: f64,
+    /// Whether the soles ever touched each other.
+    pub soles_touched: bool,
+    /// The simulator's options.
+    pub options: crate::SimOptions,
+}
+
+impl Sim {
+    /// The state now.
+    pub fn state(&self) -> SimState {
+        let world_from_hip = self.world_from_hip();
+        let z = world_from_hip.rotation * Vector3::z();
+        let tilt_rad = z.z.clamp(-1.0, 1.0).acos();
+        let q = world_from_hip.rotation.coords;
+        let stall = self.options.servo.stall_torque_n_m;
+        let (contacts, cop, force, body_on_floor, soles_touch) = self.contacts();
+        let mut com = Vector3::zeros();
+        let mut mass = 0.0;
+        for (_, body) in self.bodies.iter() {
+            let m = body.mass();
+            com += Vector3::new(body.center_of_mass().x, body.center_of_mass().y, body.center_of_mass().z) * m;
+            mass += m;
+        }
+        let com = if mass > 0.0 { com / mass } else { com };
+        let corners: Vec<[f64; 2]> = Side::BOTH
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| contacts[*k])
+            .flat_map(|(_, &side)| self.sole_corners(side))
+            .collect();
+        let cop_in_support = cop.is_some_and(|p| inside_hull(&corners, &p));
+        SimState {
+            time_s: self.time_s,
+            hip_position_m: world_from_hip.translation.vector.into(),
+            hip_orientation_xyzw: [q.x, q.y, q.z, q.w],
+            tilt_rad,
+            joint_names: self.joints.iter().map(|j| j.name.clone()).collect(),
+            measured_rad: self.joint_angles_rad().to_vec(),
+            commanded_rad: self.commanded_rad.to_vec(),
+            torque_n_m: self.torque_n_m.to_vec(),
+            torque_ratio: self.torque_n_m.iter().map(|t| t.abs() / stall).collect(),
+            sole_contact: contacts,
+            soles_touch,
+            body_on_floor,
+            centre_of_pressure_m: cop,
+            floor_force_n: force,
+            centre_of_mass_m: com.into(),
+            cop_in_support,
+        }
+    }
+
+    /// A sole's four corners on the floor plane (world x, y).
+    pub(crate) fn sole_corners(&self, side: Side) -> [[f64; 2]; 4] {
+        let world_from_sole = iso(self.colliders[self.soles[side_index(side)]].position());
+        let [hx, hy, hz] = self.sole_half_m;
+        [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(sx, sy)| {
+            let p = world_from_sole * Point3::new(sx * hx, sy * hy, -hz);
+            [p.x, p.y]
+        })
+    }
+
+    /// Sole contacts (right, left), the centre of pressure and the total normal force on the
+    /// floor, whether anything else touches the floor, whether the soles touch each other.
+    #[allow(clippy::type_complexity, reason = "private; one pass over the contact pairs")]
+    fn contacts(&self) -> ([bool; 2], Option<[f64; 2]>, f64, bool, bool) {
+        let mut on_floor = [false; 2];
+        let mut body_on_floor = false;
+        let mut soles_touch = false;
+        let (mut fx, mut fy, mut f) = (0.0, 0.0, 0.0);
+        let dt = self.options.dt_s;
+        for pair in self.narrow_phase.contact_pairs() {
+            if !pair.has_any_active_contact() {
+                continue;
+            }
+            let (a, b) = (pair.collider1, pair.collider2);
+            let is_sole = |h: ColliderHandle| self.soles.iter().position(|&s| s == h);
+            let pressing = pair.manifolds().iter().any(|m| m.points.iter().any(|p| p.data.impulse.abs() > 0.0));
+            if is_sole(a).is_some() && is_sole(b).is_some() {
+                soles_touch |= pressing;
+                continue;
+            }
+            let other = if a == self.floor {
+                b
+            } else if b == self.floor {
+                a
+            } else {
+                continue;
+            };
+            let Some(k) = is_sole(other) else {
+                body_on_floor |= pressing;
+                continue;
+            };
+            let world_from_a = iso(self.colliders[a].position());
+            for manifold in pair.manifolds() {
+                for point in &manifold.points {
+                    let n = point.data.impulse.abs() / dt;
+                    if n > 0.0 {
+                        let p: Point3<f64> =
+                            world_from_a * Point3::new(point.local_p1.x, point.local_p1.y, point.local_p1.z);
+                        on_floor[k] = true;
+                        fx += p.x * n;
+                        fy += p.y * n;
+                        f += n;
+                    }
+                }
+            }
+        }
+        let cop = (f > 1e-6).then(|| [fx / f, fy / f]);
+        (on_floor, cop, f, body_on_floor, soles_touch)
+    }
+
+    /// The sole's centre on the floor plane (world, metres).
+    pub(crate) fn sole_centre_m(&self, side: Side) -> [f64; 2] {
+        let t = self.colliders[self.soles[side_index(side)]].position().translation;
+        [t.x, t.y]
+    }
+
+    /// Whether the torso collider exists (for the tests: the body was built whole).
+    pub fn has_torso(&self) -> bool {
+        self.colliders.get(self.torso).is_some()
+    }
+}
+
+/// Whether `p` lies inside the convex hull of `points` (on its edge counts): no line through
+/// two of the points has every point on one side and `p` strictly on the other.
+pub(crate) fn inside_hull(points: &[[f64; 2]], p: &[f64; 2]) -> bool {
+    if points.len() < 3 {
+        return false;
+    }
+    let cross =
+        |a: &[f64; 2], b: &[f64; 2], c: &[f64; 2]| (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+    for (i, a) in points.iter().enumerate() {
+        for b in &points[i + 1..] {
+            let sides: Vec<f64> = points.iter().map(|c| cross(a, b, c)).collect();
+            let all_left = sides.iter().all(|&s| s >= -1e-12);
+            let all_right = sides.iter().all(|&s| s <= 1e-12);
+            let s = cross(a, b, p);
+            if (all_left && s < -1e-12) || (all_right && s > 1e-12) {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+fn side_index(side: Side) -> usize {
+    match side {
+        Side::Right => 0,
+        Side::Left => 1,
+    }
+}
+
+/// Accumulates the verdict over the states of a run.
+#[derive(Debug, Clone)]
+pub(crate) struct Judge {
+    pub(crate) fall_tilt_rad: f64,
+    start_hip: Option<[f64; 2]>,
+    last_hip: [f64; 2],
+    max_tilt_rad: f64,
+    fell_at_s: Option<f64>,
+    max_torque_ratio: f64,
+    max_torque_joint: String,
+    slip_anchor: [Option<[f64; 2]>; 2],
+    max_slip_m: f64,
+    contact_samples: u64,
+    cop_inside_samples: u64,
+    soles_touched: bool,
+    duration_s: f64,
+}
+
+impl Judge {
+    pub(crate) fn new() -> Self {
+        Judge {
+            fall_tilt_rad: 45f64.to_radians(),
+            start_hip: None,
+            last_hip: [0.0; 2],
+            max_tilt_rad: 0.0,
+            fell_at_s: None,
+            max_torque_ratio: 0.0,
+            max_torque_joint: String::new(),
+            slip_anchor: [None; 2],
+            max_slip_m: 0.0,
+            contact_samples: 0,
+            cop_inside_samples: 0,
+            soles_touched: false,
+            duration_s: 0.0,
+        }
+    }
+
+    /// Takes one state (and the sole centres then, for the slip).
+    pub(crate) fn observe(&mut self, s: &SimState, sole_centres: [[f64; 2]; 2]) {
+        let hip = [s.hip_position_m[0], s.hip_position_m[1]];
+        self.start_hip.get_or_insert(hip);
+        self.last_hip = hip;
+        self.duration_s = s.time_s;
+        self.max_tilt_rad = self.max_tilt_rad.max(s.tilt_rad);
+        if self.fell_at_s.is_none() && (s.tilt_rad > self.fall_tilt_rad || s.body_on_floor) {
+            self.fell_at_s = Some(s.time_s);
+        }
+        for (i, r) in s.torque_ratio.iter().enumerate() {
+            if *r > self.max_torque_ratio {
+                self.max_torque_ratio = *r;
+                self.max_torque_joint = s.joint_names[i].clone();
+            }
+        }
+        // Slip: how far a sole moves while it stays in contact and carries weight.
+        for k in 0..2 {
+            if s.sole_contact[k] {
+                let anchor = *self.slip_anchor[k].get_or_insert(sole_centres[k]);
+                let d = ((sole_centres[k][0] - anchor[0]).powi(2) + (sole_centres[k][1] - anchor[1]).powi(2)).sqrt();
+                self.max_slip_m = self.max_slip_m.max(d);
+            } else {
+                self.slip_anchor[k] = None;
+            }
+        }
+        if s.centre_of_pressure_m.is_some() {
+            self.contact_samples += 1;
+            self.cop_inside_samples += u64::from(s.cop_in_support);
+        }
+        self.soles_touched |= s.soles_touch;
+    }
+
+    pub(crate) fn verdict(&self, options: &crate::SimOptions, planned_hip_travel_m: Option<[f64; 2]>) -> Verdict {
+        let start = self.start_hip.unwrap_or(self.last_hip);
+        Verdict {
+            fell: self.fell_at_s.is_some(),
+            fell_at_s: self.fell_at_s,
+            fall_tilt_rad: self.fall_tilt_rad,
+            max_tilt_rad: self.max_tilt_rad,
+            duration_s: self.duration_s,
+            hip_travel_m: [self.last_hip[0] - start[0], self.last_hip[1] - start[1]],
+            planned_hip_travel_m,
+            max_torque_ratio: self.max_torque_ratio,
+            max_torque_joint: self.max_torque_joint.clone(),
+            max_foot_slip_m: self.max_slip_m,
+            cop_inside_fraction: if self.contact_samples == 0 {
+                0.0
+            } else {
+                self.cop_inside_samples as f64 / self.contact_samples as f64
+            },
+            soles_touched: self.soles_touched,
+            options: *options,
+        }
+    }
+}
+
+/// Runs `sim` for `duration_s` holding its commands, judging every `every` steps.
+pub fn hold(sim: &mut Sim, duration_s: f64) -> Verdict {
+    let mut judge = Judge::new();
+    let steps = (duration_s / sim.options.dt_s).round() as u64;
+    for n in 0..steps {
+        sim.step();
+        if n % 10 == 9 {
+            let s = sim.state();
+            judge.observe(&s, [sim.sole_centre_m(Side::Right), sim.sole_centre_m(Side::Left)]);
+        }
+    }
+    judge.verdict(&sim.options, None)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::inside_hull;
+
+    #[test]
+    fn the_hull_test_knows_inside_from_outside() {
+        let two_soles =
+            [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 2.0], [1.0, 2.0], [1.0, 3.0], [0.0, 3.0]];
+        assert!(inside_hull(&two_soles, &[0.5, 1.5]), "between the soles");
+        assert!(inside_hull(&two_soles, &[1.0, 0.5]), "on an edge");
+        assert!(!inside_hull(&two_soles, &[1.1, 1.5]));
+        assert!(!inside_hull(&two_soles, &[0.5, -0.01]));
+        assert!(!inside_hull(&two_soles[..2], &[0.5, 0.0]), "two points enclose nothing");
+    }
+}

@@ -1,0 +1,74 @@
+//! Sanity cases of the physics, each able to fail.
+
+use kokone_model::Robot;
+use kokone_sim::{Sim, SimOptions, hold};
+
+fn run(pitch_deg: f64, seconds: f64) -> kokone_sim::Verdict {
+    let robot = Robot::kokone();
+    let mut sim =
+        Sim::new(&robot, SimOptions { initial_pitch_rad: pitch_deg.to_radians(), ..SimOptions::default() }).unwrap();
+    let t0 = std::time::Instant::now();
+    let v = hold(&mut sim, seconds);
+    println!("{:.1}x real time", seconds / t0.elapsed().as_secs_f64());
+    println!("pitch {pitch_deg}°: {v:?}, hip {:?}", sim.world_from_hip().translation.vector);
+    v
+}
+
+#[test]
+fn the_neutral_stance_held_10_s_stays_up() {
+    let v = run(0.0, 10.0);
+    assert!(!v.fell, "{v:?}");
+    assert!(v.max_tilt_rad < 3f64.to_radians(), "{v:?}");
+}
+
+#[test]
+fn tilted_20_degrees_it_falls_within_a_second() {
+    let v = run(20.0, 1.5);
+    assert!(v.fell && v.fell_at_s.unwrap() <= 1.0, "{v:?}");
+}
+
+#[test]
+fn tilted_5_degrees_it_recovers() {
+    let v = run(5.0, 3.0);
+    assert!(!v.fell, "{v:?}");
+}
+
+/// Commanded the droop-compensated angles (kokone_model::statics), the servos settle at the
+/// planned ones: the steady error is a fraction of the uncompensated one.
+#[test]
+fn droop_compensation_brings_the_joints_to_the_plan() {
+    let robot = Robot::kokone();
+    // The walk's crouch: the hip 1.5 cm below standing, the feet flat under the hip joints.
+    let hip = nalgebra::Isometry3::translation(0.0, 0.0, robot.neutral_hip_height_m() - 0.015);
+    let plan = [kokone_model::Side::Right, kokone_model::Side::Left].map(|side| {
+        let leg = robot.leg(side);
+        let y =
+            robot.description().legs.left.base_in_hip_m[1] * if side == kokone_model::Side::Right { -1.0 } else { 1.0 };
+        let foot = hip.inverse() * nalgebra::Isometry3::translation(0.0, y, 0.0);
+        leg.ik_nearest(&foot, &leg.neutral()).unwrap()
+    });
+    let settle = |command: [[f64; 6]; 2]| {
+        let mut sim = Sim::new(&robot, SimOptions::default()).unwrap();
+        let names: Vec<String> = sim.joint_names().iter().map(|s| s.to_string()).collect();
+        let start = sim.joint_angles_rad();
+        // Ramp to the command over a second, as the board would with a timed move.
+        let steps = (1.0 / sim.options().dt_s) as usize;
+        for n in 1..=steps {
+            let u = n as f64 / steps as f64;
+            for (i, name) in names.iter().enumerate() {
+                sim.command(name, start[i] + u * (command[i / 6][i % 6] - start[i]));
+            }
+            sim.step();
+        }
+        let v = hold(&mut sim, 2.0);
+        assert!(!v.fell);
+        let measured = sim.joint_angles_rad();
+        (0..12).map(|i| (measured[i] - plan[i / 6][i % 6]).abs()).fold(0.0, f64::max)
+    };
+    let stiffness = SimOptions::default().servo.stiffness_n_m_per_rad();
+    let compensated = robot.droop_compensated(&hip, &plan, [0.5, 0.5], stiffness);
+    let (plain, better) = (settle(plan), settle(compensated));
+    println!("largest steady error: plain {:.2}°, compensated {:.2}°", plain.to_degrees(), better.to_degrees());
+    assert!(plain > 1f64.to_radians(), "the servos droop without compensation: {plain}");
+    assert!(better < plain / 3.0, "plain {plain} rad, compensated {better} rad");
+}
