@@ -5,17 +5,26 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// (golden file, the `kokone` arguments that make it, without `--out`).
-const GOLDEN: &[(&str, &[&str])] = &[
-    ("walk-ga-seed1.mcap", &["walk", "--cycles", "1", "--seed", "1"]),
-    ("walk-analytic.mcap", &["walk", "--solver", "analytic"]),
+/// (golden file, the `kokone` arguments that make it, without `--out`, and its exit code).
+const GOLDEN: &[(&str, &[&str], i32)] = &[
+    ("walk-ga-seed1.mcap", &["walk", "--cycles", "1", "--seed", "1"], 0),
+    ("walk-analytic.mcap", &["walk", "--solver", "analytic"], 0),
     (
         "thesis-example-3.mcap",
         &["run", "--allow-unstable", "--targets", "@targets/thesis-example-3.json", "--seed", "3"],
+        0,
     ),
     (
         "thesis-example-4.mcap",
         &["run", "--allow-unstable", "--targets", "@targets/thesis-example-4.json", "--seed", "4"],
+        0,
+    ),
+    // The simulator: a pose on one foot that stands, and the thesis' example 3, which falls.
+    ("sim-one-foot.mcap", &["run", "--sim", "--solver", "analytic", "--targets", "@targets/one-foot-right.json"], 0),
+    (
+        "sim-fall-example-3.mcap",
+        &["run", "--sim", "--solver", "analytic", "--allow-unstable", "--targets", "@targets/thesis-example-3.json"],
+        4,
     ),
 ];
 
@@ -33,7 +42,7 @@ fn golden_recordings_are_reproduced() {
     std::fs::create_dir_all(&dir).unwrap();
     let update = std::env::var_os("UPDATE_GOLDEN").is_some();
     let mut failures = Vec::new();
-    for (name, args) in GOLDEN {
+    for (name, args, code) in GOLDEN {
         let fresh = dir.join(name);
         let mut argv: Vec<String> = args
             .iter()
@@ -41,7 +50,7 @@ fn golden_recordings_are_reproduced() {
             .collect();
         argv.extend(["--out".to_string(), fresh.display().to_string()]);
         let out = kokone(&argv);
-        assert!(out.status.success(), "kokone {argv:?}: {}", String::from_utf8_lossy(&out.stderr));
+        assert_eq!(out.status.code(), Some(*code), "kokone {argv:?}: {}", String::from_utf8_lossy(&out.stderr));
         let golden = recordings().join(name);
         if update {
             std::fs::copy(&fresh, &golden).unwrap();
@@ -70,7 +79,7 @@ fn golden_recordings_are_reproduced() {
 
 #[test]
 fn golden_recordings_stay_small() {
-    for (name, _) in GOLDEN {
+    for (name, ..) in GOLDEN {
         let len = std::fs::metadata(recordings().join(name)).map(|m| m.len()).unwrap_or(0);
         assert!(len > 0 && len < 1024 * 1024, "{name}: {len} bytes");
     }

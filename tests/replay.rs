@@ -102,7 +102,7 @@ fn refusals_foreign_calibration_unsafe_frames_truncated_files_missing_ports() {
     refused(&["--calibration", cal_path, "replay", &walk, "--out", out], "another calibration than the current one");
     refused(
         &["--calibration", cal_path, "replay", &walk, "--force", "--out", out],
-        "right_knee_pitch (channel 3) would get 1481 µs, outside its limits [1000, 1400] µs; nothing was sent",
+        "right_knee_pitch (channel 3) would get 1496 µs, outside its limits [1000, 1400] µs; nothing was sent",
     );
     assert!(!Path::new(out).exists(), "nothing was recorded or sent");
     // A truncated recording: the complete frames are replayed, then a clear error.

@@ -489,11 +489,16 @@ impl Scan<'_> {
             }
             Record::Channel(c) => {
                 let schema_name = self.schema_names.get(&c.schema_id).cloned().unwrap_or_default();
-                self.rec.channels.entry(c.id).or_insert(ChannelInfo {
+                let channel = self.rec.channels.entry(c.id).or_insert(ChannelInfo {
                     topic: c.topic,
-                    schema_name,
+                    schema_name: String::new(),
                     message_encoding: c.message_encoding,
                 });
+                // A channel declared where its schema was lost (a damaged chunk before it) takes
+                // the schema's name from a later declaration (the summary's).
+                if channel.schema_name.is_empty() {
+                    channel.schema_name = schema_name;
+                }
             }
             Record::Message { header, data } => {
                 self.pending.push(PendingMessage {

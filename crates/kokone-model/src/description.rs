@@ -60,6 +60,21 @@ pub struct ServoModel {
     /// Current draw.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub current_a: Option<f64>,
+    /// Position error at which the servo gives its full (stall) torque: its compliance.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub full_torque_error_rad: Option<f64>,
+    /// Errors smaller than this are not corrected.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deadband_rad: Option<f64>,
+    /// Viscous damping at the output shaft.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damping_n_m_s_per_rad: Option<f64>,
+    /// Rotor inertia reflected through the gearbox.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotor_inertia_kg_m2: Option<f64>,
+    /// Where the figures come from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<String>,
 }
 
 /// Both legs.

@@ -9,7 +9,6 @@
 
 use nalgebra::{Isometry3, Point3, Vector3};
 
-use crate::LEG_JOINTS;
 use crate::frames::{self, MassFrame, Side};
 use crate::robot::{LegJoints, Robot};
 
@@ -36,6 +35,9 @@ pub fn support_share(com_xy: [f64; 2], right_xy: [f64; 2], left_xy: [f64; 2], ri
     }
 }
 
+/// A mass in the world: where, how much, and where it hangs (`None` the hip, else leg and link).
+type PlacedMass = (Point3<f64>, f64, Option<(usize, usize)>);
+
 impl Robot {
     /// The torque (N·m, on the joint's foot-side link about its axis, positive in the joint's
     /// positive direction) each leg servo gives to hold the pose `joints` with the hip at
@@ -48,7 +50,7 @@ impl Robot {
     ) -> [LegJoints; 2] {
         let frames = [self.leg(Side::Right).frames(&joints[0]), self.leg(Side::Left).frames(&joints[1])];
         // Every mass in the world, tagged by where it hangs: None = the hip, Some((leg, link)).
-        let masses: Vec<(Point3<f64>, f64, Option<(usize, usize)>)> = self
+        let masses: Vec<PlacedMass> = self
             .description()
             .mass
             .links
@@ -126,8 +128,8 @@ mod tests {
         let t = robot.holding_torques_n_m(&robot.standing_world_from_hip(), &q, [0.5, 0.5]);
         // Upright and straight, the CoM is over the hips: the pitch axes (y) see no moment from
         // masses on the mid-plane x = 0 only if they are on it; the hip-side CoM is at x = 0.
-        for k in 0..2 {
-            assert!(t[k][2].abs() < 1e-9, "hip pitch {k}: {}", t[k][2]);
+        for (k, leg) in t.iter().enumerate() {
+            assert!(leg[2].abs() < 1e-9, "hip pitch {k}: {}", leg[2]);
         }
         // The hip-roll servos hold the body sideways: equal and opposite for the two legs.
         assert!((t[0][0] + t[1][0]).abs() < 1e-9, "{t:?}");
@@ -145,6 +147,5 @@ mod tests {
         assert!((t[0][0].abs() - expected).abs() < 0.05 * expected, "{} vs {expected}", t[0][0]);
         // The swinging left leg hangs straight below its axes: nothing to hold about pitch.
         assert!(t[1][2].abs() < 1e-3, "{t:?}");
-        let _ = LEG_JOINTS;
     }
 }

@@ -71,6 +71,10 @@ pub struct SessionConfig {
     /// Longest wait on the port before the recording is flushed, so that a crash mid-pose loses
     /// at most this much of the transfers.
     pub flush_interval: Duration,
+    /// Command each leg servo beyond its IK angle by the droop its holding torque causes
+    /// (`kokone_model::statics`, the description's servo compliance), so that it settles at the
+    /// planned angle; needs `servo_model.full_torque_error_rad` and `stall_torque_n_m`.
+    pub droop_compensation: bool,
 }
 
 impl Default for SessionConfig {
@@ -81,6 +85,7 @@ impl Default for SessionConfig {
             speed_policy: SpeedPolicy::Refuse,
             base_time_ns: 0,
             flush_interval: Duration::from_millis(100),
+            droop_compensation: false,
         }
     }
 }
@@ -125,6 +130,14 @@ pub enum PipelineError {
     /// The recording could not be written.
     #[error(transparent)]
     Log(#[from] LogError),
+    /// Droop compensation needs the servo's compliance.
+    #[error(
+        "the robot description's servo {servo} has no stall_torque_n_m or full_torque_error_rad: droop compensation needs both (add them, or run without droop compensation)"
+    )]
+    NoCompliance {
+        /// The servo model's name.
+        servo: String,
+    },
     /// A leg could not reach its pose (closed form).
     #[error("pose {pose}, {leg} leg: {error}")]
     Ik {

@@ -62,6 +62,10 @@ pub struct PlanParams {
     pub port: String,
     /// Whether frames of an unconverged GA solve may be sent.
     pub send_unconverged: bool,
+    /// Whether the leg servos were commanded beyond the IK angles by their expected droop under
+    /// load (`kokone_model::statics`); absent in recordings from before it existed: not.
+    #[serde(default)]
+    pub droop_compensation: bool,
 }
 
 impl Message for PlanParams {
@@ -125,6 +129,7 @@ impl PlanParams {
             min_margin_m: None,
             port,
             send_unconverged,
+            droop_compensation: false,
         }
     }
 }

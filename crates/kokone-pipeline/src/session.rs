@@ -11,7 +11,7 @@ use std::io::{Seek, Write};
 use std::time::Duration;
 
 use kokone_ga::{GaOptions, GenerationReport, Observer};
-use kokone_gait::PlannedPose;
+use kokone_gait::{PlannedPose, Support};
 use kokone_log::foxglove::LogLevel;
 use kokone_log::messages::{CommandServo, GaGeneration, IkSolution, Ssc32Command};
 use kokone_log::{LogError, Recorder, Topic};
@@ -42,6 +42,8 @@ pub struct Session<'a, W: Write + Seek, P: Port> {
     port_epoch: Duration,
     /// The joints of the last pose (the closed form picks the solution nearest them).
     reference: [LegJoints; 2],
+    /// The servos' stiffness (N·m/rad) when the droop is compensated.
+    droop_stiffness: Option<f64>,
     /// The angles last encoded (the encoder's speed check starts from them).
     previous: Vec<(String, f64)>,
     summary: Summary,
@@ -64,6 +66,15 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         metadata: &BTreeMap<String, String>,
         transport: Option<Transport<P>>,
     ) -> Result<Self, PipelineError> {
+        let droop_stiffness = if config.droop_compensation {
+            let servo = &robot.description().servo_model;
+            match (servo.stall_torque_n_m, servo.full_torque_error_rad) {
+                (Some(torque), Some(error)) if torque > 0.0 && error > 0.0 => Some(torque / error),
+                _ => return Err(PipelineError::NoCompliance { servo: servo.name.clone() }),
+            }
+        } else {
+            None
+        };
         let mut recorder = Recorder::new(out, metadata)?;
         let t = config.base_time_ns;
         match header {
@@ -88,6 +99,7 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             robot,
             calibration,
             reference: [robot.leg(Side::Right).neutral(), robot.leg(Side::Left).neutral()],
+            droop_stiffness,
             previous: Vec::new(),
             summary: Summary { min_margin_m: f64::INFINITY, ..Summary::default() },
             config,
@@ -289,6 +301,14 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
 
     /// Every servo of the pose through the calibration, into `/ssc32/command`.
     fn encode(&mut self, pose: &PlannedPose, joints: &[LegJoints; 2], t: u64) -> Result<EncodedFrame, PipelineError> {
+        let compensated;
+        let joints = match self.droop_stiffness {
+            Some(stiffness) => {
+                compensated = droop_compensated(self.robot, pose, joints, stiffness);
+                &compensated
+            }
+            None => joints,
+        };
         let mut frame: Vec<(&str, f64)> = Vec::with_capacity(22);
         for (k, side) in Side::BOTH.into_iter().enumerate() {
             for (j, &a) in self.robot.leg(side).joints.iter().zip(&joints[k]) {
@@ -456,4 +476,23 @@ impl<W: Write + Seek> Observer for GaRecorder<'_, W> {
             self.error = Some(e);
         }
     }
+}
+
+/// The leg joints to command for `pose` so that servos of `stiffness` settle at `joints`: the
+/// weight shared between the feet by the lever rule on the pose's centre of mass.
+fn droop_compensated(robot: &Robot, pose: &PlannedPose, joints: &[LegJoints; 2], stiffness: f64) -> [LegJoints; 2] {
+    let sole = |side: Side| {
+        let c = robot.description().foot.sole_centre_in_foot_m;
+        let p = pose.world_from_foot(side) * nalgebra::Point3::new(c[0], c[1], 0.0);
+        [p.x, p.y]
+    };
+    let com = pose.stability.com_world_m;
+    let (right, left) = match pose.support {
+        Support::Double => (true, true),
+        Support::Right => (true, false),
+        Support::Left => (false, true),
+    };
+    let share =
+        kokone_model::statics::support_share([com[0], com[1]], sole(Side::Right), sole(Side::Left), right, left);
+    robot.droop_compensated(&pose.world_from_hip, joints, share, stiffness)
 }

@@ -65,6 +65,9 @@ pub struct SimOptions {
     pub initial_pitch_rad: f64,
     /// Physics time step, seconds.
     pub dt_s: f64,
+    /// After the session's last byte the robot is simulated this much longer, holding the last
+    /// command, before the verdict: whether it stays up, not only until the last frame ends.
+    pub settle_s: f64,
     /// Substeps of the solver per step (rapier's `num_solver_iterations`); each recomputes the
     /// multibody's mass matrix, the cost of a step.
     pub substeps: usize,
@@ -82,6 +85,7 @@ impl Default for SimOptions {
             mass_scale: 1.0,
             initial_pitch_rad: 0.0,
             dt_s: 0.005,
+            settle_s: 2.0,
             substeps: 1,
         }
     }
@@ -103,6 +107,7 @@ impl SimOptions {
         check("initial_pitch_rad", self.initial_pitch_rad, -1.0, 1.0)?;
         check("dt_s", self.dt_s, 1e-4, 0.005)?;
         check("substeps", self.substeps as f64, 1.0, 16.0)?;
+        check("settle_s", self.settle_s, 0.0, 60.0)?;
         Ok(())
     }
 }
@@ -176,6 +181,7 @@ fn box_inertia(m: f64, s: [f64; 3]) -> Vector {
 }
 
 impl Sim {
+    #[allow(clippy::needless_range_loop, reason = "i indexes the DH rows, joints, frames and neutral angles alike")]
     /// The robot standing in its neutral stance on the floor (tilted by
     /// [`SimOptions::initial_pitch_rad`]), every servo holding its neutral angle.
     pub fn new(robot: &Robot, options: SimOptions) -> Result<Sim, SimError> {

@@ -17,6 +17,8 @@ use crate::{Sim, SimError, SimOptions, SimState, Verdict};
 
 /// How often the port records the state.
 const STATE_PERIOD: Duration = Duration::from_millis(10);
+/// How often it records the frames (`/sim/tf`): every other state.
+const TF_EVERY: u64 = 2;
 
 /// A servo the board drives and the physics simulates.
 #[derive(Debug, Clone)]
@@ -38,6 +40,7 @@ pub struct SimPort {
     robot: Robot,
     servos: Vec<Servo>,
     steps: u64,
+    states: u64,
     dt: Duration,
     next_state: Duration,
     judge: Judge,
@@ -81,6 +84,7 @@ impl SimPort {
             robot: robot.clone(),
             servos,
             steps: 0,
+            states: 0,
             dt,
             next_state: Duration::ZERO,
             judge: Judge::new(),
@@ -136,11 +140,15 @@ impl SimPort {
     fn record_state(&mut self, at: Duration) {
         let state = self.sim.state();
         self.judge.observe(&state, [self.sim.sole_centre_m(Side::Right), self.sim.sole_centre_m(Side::Left)]);
-        let tf = self.transforms(&state, at);
-        if let (Ok(state_json), Ok(tf_json)) = (serde_json::to_vec(&state), serde_json::to_vec(&tf)) {
-            self.records.push(PortRecord { topic: "/sim/state", time: at, json: state_json });
-            self.records.push(PortRecord { topic: "/sim/tf", time: at, json: tf_json });
+        if let Ok(json) = serde_json::to_vec(&state) {
+            self.records.push(PortRecord { topic: "/sim/state", time: at, json });
         }
+        if self.states.is_multiple_of(TF_EVERY)
+            && let Ok(json) = serde_json::to_vec(&self.transforms(&state, at))
+        {
+            self.records.push(PortRecord { topic: "/sim/tf", time: at, json });
+        }
+        self.states += 1;
     }
 
     /// `/sim/tf`: world → sim/hip → each leg's chain → sim/<side>_foot, from the measured angles.
@@ -234,6 +242,8 @@ impl Port for SimPort {
 
     fn take_records(&mut self, end: bool) -> Vec<PortRecord> {
         if end && self.verdict.is_none() {
+            self.now += Duration::from_secs_f64(self.sim.options().settle_s);
+            self.advance_to(self.now);
             let verdict = self.judge.verdict(self.sim.options(), self.planned_hip_travel_m);
             if let Ok(json) = serde_json::to_vec(&verdict) {
                 self.records.push(PortRecord { topic: "/sim/verdict", time: self.now, json });

@@ -102,21 +102,21 @@ impl Sim {
             .collect();
         let cop_in_support = cop.is_some_and(|p| inside_hull(&corners, &p));
         SimState {
-            time_s: self.time_s,
-            hip_position_m: world_from_hip.translation.vector.into(),
-            hip_orientation_xyzw: [q.x, q.y, q.z, q.w],
-            tilt_rad,
+            time_s: round(self.time_s),
+            hip_position_m: world_from_hip.translation.vector.map(round).into(),
+            hip_orientation_xyzw: [q.x, q.y, q.z, q.w].map(round),
+            tilt_rad: round(tilt_rad),
             joint_names: self.joints.iter().map(|j| j.name.clone()).collect(),
-            measured_rad: self.joint_angles_rad().to_vec(),
-            commanded_rad: self.commanded_rad.to_vec(),
-            torque_n_m: self.torque_n_m.to_vec(),
-            torque_ratio: self.torque_n_m.iter().map(|t| t.abs() / stall).collect(),
+            measured_rad: self.joint_angles_rad().map(round).to_vec(),
+            commanded_rad: self.commanded_rad.map(round).to_vec(),
+            torque_n_m: self.torque_n_m.map(round).to_vec(),
+            torque_ratio: self.torque_n_m.iter().map(|t| round(t.abs() / stall)).collect(),
             sole_contact: contacts,
             soles_touch,
             body_on_floor,
-            centre_of_pressure_m: cop,
-            floor_force_n: force,
-            centre_of_mass_m: com.into(),
+            centre_of_pressure_m: cop.map(|p| p.map(round)),
+            floor_force_n: round(force),
+            centre_of_mass_m: com.map(round).into(),
             cop_in_support,
         }
     }
@@ -215,6 +215,11 @@ pub(crate) fn inside_hull(points: &[[f64; 2]], p: &[f64; 2]) -> bool {
     true
 }
 
+/// A recorded figure to 1e-7 of its unit (0.1 µm, 0.1 µrad): the state log's resolution.
+fn round(x: f64) -> f64 {
+    (x * 1e7).round() / 1e7
+}
+
 fn side_index(side: Side) -> usize {
     match side {
         Side::Right => 0,
@@ -276,10 +281,10 @@ impl Judge {
             }
         }
         // Slip: how far a sole moves while it stays in contact and carries weight.
-        for k in 0..2 {
+        for (k, centre) in sole_centres.iter().enumerate() {
             if s.sole_contact[k] {
-                let anchor = *self.slip_anchor[k].get_or_insert(sole_centres[k]);
-                let d = ((sole_centres[k][0] - anchor[0]).powi(2) + (sole_centres[k][1] - anchor[1]).powi(2)).sqrt();
+                let anchor = *self.slip_anchor[k].get_or_insert(*centre);
+                let d = ((centre[0] - anchor[0]).powi(2) + (centre[1] - anchor[1]).powi(2)).sqrt();
                 self.max_slip_m = self.max_slip_m.max(d);
             } else {
                 self.slip_anchor[k] = None;

@@ -3,15 +3,28 @@
 use kokone_model::Robot;
 use kokone_sim::{Sim, SimOptions, hold};
 
-fn run(pitch_deg: f64, seconds: f64) -> kokone_sim::Verdict {
+fn run_with(pitch_deg: f64, seconds: f64, options: SimOptions) -> kokone_sim::Verdict {
     let robot = Robot::kokone();
-    let mut sim =
-        Sim::new(&robot, SimOptions { initial_pitch_rad: pitch_deg.to_radians(), ..SimOptions::default() }).unwrap();
-    let t0 = std::time::Instant::now();
-    let v = hold(&mut sim, seconds);
-    println!("{:.1}x real time", seconds / t0.elapsed().as_secs_f64());
-    println!("pitch {pitch_deg}°: {v:?}, hip {:?}", sim.world_from_hip().translation.vector);
-    v
+    let mut sim = Sim::new(&robot, SimOptions { initial_pitch_rad: pitch_deg.to_radians(), ..options }).unwrap();
+    hold(&mut sim, seconds)
+}
+
+fn run(pitch_deg: f64, seconds: f64) -> kokone_sim::Verdict {
+    run_with(pitch_deg, seconds, SimOptions::default())
+}
+
+/// The default step (5 ms, one substep) against 1 ms × 4 substeps: the same verdicts, the
+/// largest tilts within 0.5°.
+#[test]
+fn the_default_step_agrees_with_a_fine_one() {
+    let fine = SimOptions { dt_s: 0.001, substeps: 4, ..SimOptions::default() };
+    for (pitch, seconds) in [(0.0, 2.0), (5.0, 3.0), (20.0, 1.5)] {
+        let (a, b) = (run(pitch, seconds), run_with(pitch, seconds, fine));
+        assert_eq!(a.fell, b.fell, "{pitch}°: {a:?} vs {b:?}");
+        if !a.fell {
+            assert!((a.max_tilt_rad - b.max_tilt_rad).abs() < 0.5f64.to_radians(), "{pitch}°: {a:?} vs {b:?}");
+        }
+    }
 }
 
 #[test]
@@ -68,7 +81,6 @@ fn droop_compensation_brings_the_joints_to_the_plan() {
     let stiffness = SimOptions::default().servo.stiffness_n_m_per_rad();
     let compensated = robot.droop_compensated(&hip, &plan, [0.5, 0.5], stiffness);
     let (plain, better) = (settle(plan), settle(compensated));
-    println!("largest steady error: plain {:.2}°, compensated {:.2}°", plain.to_degrees(), better.to_degrees());
     assert!(plain > 1f64.to_radians(), "the servos droop without compensation: {plain}");
     assert!(better < plain / 3.0, "plain {plain} rad, compensated {better} rad");
 }

@@ -260,6 +260,11 @@ pub struct SendArgs {
     /// Lengthen a move that would need a servo faster than its rating, instead of refusing it.
     #[arg(long)]
     pub stretch_time: bool,
+    /// Command the leg servos at the IK angles as they are, without adding the droop their
+    /// load causes (the thesis' way; by default each servo is commanded beyond its angle by
+    /// holding torque ÷ stiffness, from the description's servo compliance).
+    #[arg(long)]
+    pub no_droop_compensation: bool,
 }
 
 /// The recording a command writes.

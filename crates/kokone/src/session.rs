@@ -40,6 +40,7 @@ impl Setup<'_> {
             send_unconverged: self.send.send_unconverged,
             speed_policy: if self.send.stretch_time { SpeedPolicy::StretchTime } else { SpeedPolicy::Refuse },
             base_time_ns,
+            droop_compensation: !self.send.no_droop_compensation,
             ..SessionConfig::default()
         }
     }
@@ -84,7 +85,7 @@ pub fn session(
         _ => "none".into(),
     };
     let send_unconverged = s.send.send_unconverged;
-    let params = match origin {
+    let params: PlanParams = match origin {
         Origin::Walk(walk) => PlanParams::walk(walk, plan.len(), &solver, port, send_unconverged),
         Origin::Targets { file, min_margin_m } => {
             PlanParams::targets(*file, min_margin_m, plan.len(), &solver, port, send_unconverged)
@@ -92,6 +93,7 @@ pub fn session(
         // A re-run records what it re-ran with.
         Origin::Recorded(recorded) => recorded.rerun_with(&solver, port, send_unconverged),
     };
+    let params = PlanParams { droop_compensation: !s.send.no_droop_compensation, ..params };
     // Offline (virtual clock) recordings start at t = 0 so that they are reproducible; real-time
     // ones carry the wall clock.
     let base_time_ns = recording_file::base_time_ns(transport.as_ref().map(|t| t.port().as_ref()));

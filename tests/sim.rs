@@ -1,0 +1,117 @@
+//! The simulator as a port (`--sim`): what it records, what it says, and what it refuses.
+
+mod common;
+
+use common::{golden, inspect, kokone, refused, scratch, targets};
+use serde_json::Value;
+
+/// Every message of `topic` in a recording, decoded, through `kokone_log`'s reader.
+fn messages(path: &std::path::Path, topic: &str) -> Vec<(u64, Value)> {
+    let bytes = std::fs::read(path).unwrap();
+    let rec = kokone_log::read(&bytes).unwrap();
+    let topic = kokone_log::Topic::from_name(topic).unwrap();
+    rec.on(topic).map(|m| (m.log_time_ns, serde_json::from_slice(&m.data).unwrap())).collect()
+}
+
+#[test]
+fn a_simulated_walk_records_the_state_frames_and_a_verdict_and_stands() {
+    let dir = scratch("sim-walk");
+    let out = dir.join("walk.mcap");
+    let run = kokone(&["walk", "--sim", "--solver", "analytic", "--cycles", "1", "--out", out.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert_eq!(run.status.code(), Some(0), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(stdout.contains("simulated: stood"), "{stdout}");
+    let states = messages(&out, "/sim/state");
+    let verdicts = messages(&out, "/sim/verdict");
+    let tf = messages(&out, "/sim/tf");
+    assert_eq!(verdicts.len(), 1);
+    let v = &verdicts[0].1;
+    assert_eq!(v["fell"], false, "{v}");
+    let duration_s = v["duration_s"].as_f64().unwrap();
+    // 100 Hz, evenly spaced, and the frames at 50 Hz under sim/.
+    assert!(states.len() as f64 >= duration_s * 100.0 - 1.0, "{} states over {duration_s} s", states.len());
+    for pair in states.windows(2) {
+        assert_eq!(pair[1].0 - pair[0].0, 10_000_000);
+    }
+    assert!(tf.len() * 2 >= states.len() - 1);
+    let frames: Vec<&str> =
+        tf[0].1["transforms"].as_array().unwrap().iter().map(|t| t["child_frame_id"].as_str().unwrap()).collect();
+    assert!(frames.contains(&"sim/hip") && frames.contains(&"sim/right_foot"), "{frames:?}");
+    // Planned and achieved: the walk moves the hip forward, the simulated robot too.
+    let planned = v["planned_hip_travel_m"][0].as_f64().unwrap();
+    let achieved = v["hip_travel_m"][0].as_f64().unwrap();
+    assert!(planned > 0.02 && achieved > 0.5 * planned, "planned {planned} m, achieved {achieved} m");
+    assert!(v["max_torque_ratio"].as_f64().unwrap() < 1.0, "{v}");
+    // The same command again: the same /sim/* messages, byte for byte.
+    let again = dir.join("again.mcap");
+    let run = kokone(&["walk", "--sim", "--solver", "analytic", "--cycles", "1", "--out", again.to_str().unwrap()]);
+    assert_eq!(run.status.code(), Some(0));
+    for topic in ["/sim/state", "/sim/tf", "/sim/verdict"] {
+        assert_eq!(messages(&out, topic), messages(&again, topic), "{topic}");
+    }
+    // Inspect lists the simulator's channels.
+    let report = inspect(&out);
+    assert!(report.to_string().contains("/sim/verdict"), "{report}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn without_droop_compensation_the_walk_falls_and_the_session_fails_with_exit_4() {
+    let dir = scratch("sim-droop");
+    let out = dir.join("walk.mcap");
+    let run =
+        kokone(&["walk", "--sim", "--solver", "analytic", "--no-droop-compensation", "--out", out.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(4), "{stderr}");
+    assert!(stderr.contains("the simulated robot fell at"), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert_eq!(messages(&out, "/sim/verdict")[0].1["fell"], true);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_thesis_examples_3_and_4_fall_and_a_one_foot_pose_over_the_sole_stands() {
+    let dir = scratch("sim-examples");
+    for (file, code) in [("thesis-example-3.mcap", 4), ("thesis-example-4.mcap", 4)] {
+        let out = dir.join(file);
+        let run = kokone(&["replay", &golden(file), "--sim", "--out", out.to_str().unwrap()]);
+        assert_eq!(run.status.code(), Some(code), "{file}: {}", String::from_utf8_lossy(&run.stderr));
+        let v = &messages(&out, "/sim/verdict")[0].1;
+        assert_eq!(v["fell"], true, "{file}: {v}");
+    }
+    let out = dir.join("one-foot.mcap");
+    let run = kokone(&[
+        "run",
+        "--sim",
+        "--solver",
+        "analytic",
+        "--targets",
+        &targets("one-foot-right.json"),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(run.status.code(), Some(0), "{}", String::from_utf8_lossy(&run.stderr));
+    let v = &messages(&out, "/sim/verdict")[0].1;
+    assert_eq!(v["fell"], false, "{v}");
+    assert!(v["cop_inside_fraction"].as_f64().unwrap() > 0.95, "{v}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn stand_on_the_simulator_reports_its_verdict() {
+    let out = kokone(&["stand", "--sim", "--time-s", "0.5"]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["port"], "simulator");
+    assert!(v["simulated"].as_str().unwrap().starts_with("simulated: stood"), "{v}");
+}
+
+#[test]
+fn bad_simulator_flags_are_refused_with_the_field_named() {
+    refused(&["walk", "--sim", "--friction", "0", "--no-port"], "the argument '--sim' cannot be used with '--no-port'");
+    refused(&["walk", "--sim", "--friction", "0"], "friction = 0 is outside its physical range");
+    refused(&["walk", "--sim", "--mass-scale", "-1"], "mass_scale");
+    refused(&["walk", "--sim", "--servo-full-torque-error-deg", "0"], "full_torque_error_rad");
+    refused(&["walk", "--friction", "0.5"], "--sim");
+    refused(&["replay", &golden("thesis-example-3.mcap"), "--sim", "--friction", "nan"], "friction");
+}
