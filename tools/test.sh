@@ -4,7 +4,8 @@
 # a recording read by the Python `mcap` package, its Foxglove messages validated against
 # @foxglove/schemas, the URDF's kinematics by yourdfpy, and the SVG pictures rendered by
 # rsvg-convert, its rerun export by `rerun rrd verify`, replay's keys in a tmux terminal, and
-# recovered damaged goldens by the Python `mcap` package. Missing Python/npm/Debian packages
+# recovered damaged goldens by the Python `mcap` package, the simulator by MuJoCo (the Python
+# `mujoco` package). Missing Python/npm/Debian packages
 # are installed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,7 +13,7 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/kokone-target}"
 cargo test --release --workspace --locked
 
-python3 -c 'import mcap, yourdfpy' 2>/dev/null || python3 -m pip install --quiet --disable-pip-version-check 'mcap==1.6.0' 'yourdfpy==0.0.60'
+python3 -c 'import mcap, yourdfpy, mujoco' 2>/dev/null || python3 -m pip install --quiet --disable-pip-version-check 'mcap==1.6.0' 'yourdfpy==0.0.60' 'mujoco==3.3.0'
 # Debian packages: rsvg-convert renders the SVGs, tmux gives the keyboard check a terminal.
 need_deb() {
   command -v "$1" >/dev/null && return 0
@@ -35,6 +36,17 @@ python3 tools/check_urdf.py "$kokone"
 bash tools/check_rrd.sh "$kokone" "$scratch/walk.mcap"
 bash tools/check_keyboard.sh "$kokone" recordings/walk-analytic.mcap
 for golden in recordings/*.mcap; do bash tools/check_recover.sh "$kokone" "$golden"; done
+# The simulator against MuJoCo: the sanity cases (the stance held, tilted 5° and 20° at the start,
+# one foot, the thesis' examples 3 and 4) and the golden walks replayed into the simulator.
+stance=recordings/targets/stance-10s.json
+"$kokone" run --sim --solver analytic --targets "$stance" --out "$scratch/sim-stance.mcap" > /dev/null
+"$kokone" run --sim --solver analytic --targets "$stance" --sim-pitch-deg 5 --out "$scratch/sim-tilt5.mcap" > /dev/null
+"$kokone" run --sim --solver analytic --targets "$stance" --sim-pitch-deg 20 --out "$scratch/sim-tilt20.mcap" > /dev/null || [ $? = 4 ]
+"$kokone" replay recordings/thesis-example-4.mcap --sim --out "$scratch/sim-example-4.mcap" > /dev/null || [ $? = 4 ]
+for walk in walk-analytic walk-ga-seed1; do
+  "$kokone" replay "recordings/$walk.mcap" --sim --out "$scratch/sim-$walk.mcap" > /dev/null
+done
+python3 tools/check_sim_mujoco.py "$scratch"/sim-*.mcap recordings/sim-*.mcap
 "$kokone" plot "$scratch/walk.mcap" --out "$scratch/plots" > /dev/null
 for svg in "$scratch"/plots/*.svg; do
   rsvg-convert "$svg" -o "${svg%.svg}.png"

@@ -149,3 +149,60 @@ mod tests {
         assert!(t[1][2].abs() < 1e-3, "{t:?}");
     }
 }
+
+/// The mass, centre of mass and inertia of everything the mass model puts in one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameMass {
+    /// Total mass.
+    pub mass_kg: f64,
+    /// Centre of mass in the frame.
+    pub com_m: Vector3<f64>,
+    /// Principal moments about the centre of mass, along the frame's axes.
+    pub inertia_kg_m2: [f64; 3],
+}
+
+/// Principal moments of a solid box of full sizes `s`.
+fn box_inertia(m: f64, s: [f64; 3]) -> [f64; 3] {
+    [
+        m * (s[1] * s[1] + s[2] * s[2]) / 12.0,
+        m * (s[0] * s[0] + s[2] * s[2]) / 12.0,
+        m * (s[0] * s[0] + s[1] * s[1]) / 12.0,
+    ]
+}
+
+impl Robot {
+    /// The mass properties of `frame` (`hip` or `<side>_leg_link<i>`), `None` if it carries no
+    /// mass. The description gives masses and centres only; the inertias are our estimate, the
+    /// same for the URDF and the simulator: each part of the hip a solid box about its centre
+    /// (the torso 8 × 10 × 12 cm, the others 4 cm cubes) moved to the common centre; a leg link
+    /// a solid box along its DH x of the link's length (at least 2 cm) by 2.5 × 2.5 cm.
+    pub fn frame_mass(&self, frame: &str) -> Option<FrameMass> {
+        let parts: Vec<_> = self.description().mass.links.iter().filter(|l| l.frame == frame).collect();
+        let mass_kg: f64 = parts.iter().map(|l| l.mass_kg).sum();
+        if mass_kg <= 0.0 {
+            return None;
+        }
+        let com_m: Vector3<f64> =
+            parts.iter().map(|l| frames::vec3(l.com_m) * l.mass_kg).sum::<Vector3<f64>>() / mass_kg;
+        let inertia_kg_m2 = match MassFrame::parse(frame) {
+            Some(MassFrame::LegLink { side, link }) => {
+                let length_m = self.leg(side).dh[link - 1].a_m.abs().max(0.02);
+                box_inertia(mass_kg, [length_m, 0.025, 0.025])
+            }
+            _ => {
+                let mut total = [0.0; 3];
+                for part in &parts {
+                    let size = if part.name == "torso" { [0.08, 0.10, 0.12] } else { [0.04, 0.04, 0.04] };
+                    let own = box_inertia(part.mass_kg, size);
+                    let d = frames::vec3(part.com_m) - com_m;
+                    let shift = [d.y * d.y + d.z * d.z, d.x * d.x + d.z * d.z, d.x * d.x + d.y * d.y];
+                    for k in 0..3 {
+                        total[k] += own[k] + part.mass_kg * shift[k];
+                    }
+                }
+                total
+            }
+        };
+        Some(FrameMass { mass_kg, com_m, inertia_kg_m2 })
+    }
+}

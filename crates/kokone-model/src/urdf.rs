@@ -23,16 +23,11 @@ fn origin(p: &Isometry3<f64>) -> String {
 }
 
 fn inertial(robot: &Robot, frame: &str) -> String {
-    let links: Vec<_> = robot.description().mass.links.iter().filter(|l| l.frame == frame).collect();
-    let mass: f64 = links.iter().map(|l| l.mass_kg).sum();
-    if mass <= 0.0 {
-        return String::new();
-    }
-    let com: Vector3<f64> = links.iter().map(|l| frames::vec3(l.com_m) * l.mass_kg).sum::<Vector3<f64>>() / mass;
-    // Point masses have no inertia of their own; a 1 cm solid sphere keeps viewers happy.
-    let i = 0.4 * mass * 0.01 * 0.01;
+    // The masses of the description, the inertias the simulator uses (`Robot::frame_mass`).
+    let Some(m) = robot.frame_mass(frame) else { return String::new() };
+    let (com, [ixx, iyy, izz], mass) = (m.com_m, m.inertia_kg_m2, m.mass_kg);
     format!(
-        "<inertial><origin xyz=\"{} {} {}\" rpy=\"0 0 0\"/><mass value=\"{mass}\"/><inertia ixx=\"{i}\" ixy=\"0\" ixz=\"0\" iyy=\"{i}\" iyz=\"0\" izz=\"{i}\"/></inertial>",
+        "<inertial><origin xyz=\"{} {} {}\" rpy=\"0 0 0\"/><mass value=\"{mass}\"/><inertia ixx=\"{ixx}\" ixy=\"0\" ixz=\"0\" iyy=\"{iyy}\" iyz=\"0\" izz=\"{izz}\"/></inertial>",
         com.x, com.y, com.z
     )
 }

@@ -91,6 +91,9 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
                         recorder.write_raw(topic, t, &m.data)?;
                     }
                 }
+                // The robot for Foxglove's 3D panel and the MuJoCo check, as in a session.
+                let urdf = kokone_model::urdf::urdf(robot);
+                recorder.attach("robot.urdf", "application/xml", t, urdf.as_bytes())?;
             }
         }
         recorder.flush()?;

@@ -171,15 +171,6 @@ fn v(x: &Vector3<f64>) -> Vector {
     Vector::new(x.x, x.y, x.z)
 }
 
-/// Principal inertia of a solid box of full sizes `s` and mass `m`.
-fn box_inertia(m: f64, s: [f64; 3]) -> Vector {
-    Vector::new(
-        m * (s[1] * s[1] + s[2] * s[2]) / 12.0,
-        m * (s[0] * s[0] + s[2] * s[2]) / 12.0,
-        m * (s[0] * s[0] + s[1] * s[1]) / 12.0,
-    )
-}
-
 impl Sim {
     #[allow(clippy::needless_range_loop, reason = "i indexes the DH rows, joints, frames and neutral angles alike")]
     /// The robot standing in its neutral stance on the floor (tilted by
@@ -214,31 +205,23 @@ impl Sim {
                 .friction(options.friction)
                 .collision_groups(groups(FLOOR, SOLE | SHIN | TORSO)),
         );
-        // The hip body: every mass of the hip frame, each part a solid box about its centre.
+        // The hip body and the links: the description's masses, the inertias of
+        // `Robot::frame_mass` (the URDF's too), all times the mass scale.
         let scale = options.mass_scale;
-        let mut hip_mass = 0.0;
-        let mut hip_com = Vector3::zeros();
-        let parts: Vec<_> = description.mass.links.iter().filter(|l| l.frame == "hip").collect();
-        for part in &parts {
-            hip_mass += part.mass_kg * scale;
-            hip_com += Vector3::from(part.com_m) * part.mass_kg * scale;
-        }
-        if hip_mass <= 0.0 {
-            return Err(SimError::Robot { problem: "the hip frame carries no mass".into() });
-        }
-        hip_com /= hip_mass;
-        let mut hip_inertia = Vector::ZERO;
-        for part in &parts {
-            let m = part.mass_kg * scale;
-            let size = if part.name == "torso" { [0.08, 0.10, 0.12] } else { [0.04, 0.04, 0.04] };
-            let d = Vector3::from(part.com_m) - hip_com;
-            hip_inertia += box_inertia(m, size)
-                + Vector::new(m * (d.y * d.y + d.z * d.z), m * (d.x * d.x + d.z * d.z), m * (d.x * d.x + d.y * d.y));
-        }
+        let mass_of = |frame: &str| {
+            robot
+                .frame_mass(frame)
+                .map(|m| {
+                    let [a, b, c] = m.inertia_kg_m2;
+                    MassProperties::new(v(&m.com_m), m.mass_kg * scale, Vector::new(a, b, c) * scale)
+                })
+                .ok_or_else(|| SimError::Robot { problem: format!("{frame} carries no mass") })
+        };
+        let hip_mass = mass_of("hip")?;
         let hip = bodies.insert(
             RigidBodyBuilder::dynamic()
                 .pose(pose(&world_from_hip))
-                .additional_mass_properties(MassProperties::new(v(&hip_com), hip_mass, hip_inertia))
+                .additional_mass_properties(hip_mass)
                 .can_sleep(false),
         );
         let torso = colliders.insert_with_parent(
@@ -259,21 +242,11 @@ impl Sim {
             for i in 0..LEG_JOINTS {
                 let link_name = format!("{side}_leg_link{}", i + 1);
                 let world_from_link = world_from_hip * frames.hip_from_links[i];
-                let (mut m, mut com) = (0.0, Vector3::zeros());
-                for part in description.mass.links.iter().filter(|l| l.frame == link_name) {
-                    m += part.mass_kg * scale;
-                    com += Vector3::from(part.com_m) * part.mass_kg * scale;
-                }
-                if m <= 0.0 {
-                    return Err(SimError::Robot { problem: format!("{link_name} carries no mass") });
-                }
-                com /= m;
-                let length_m = leg.dh[i].a_m.abs().max(0.02);
-                let inertia = box_inertia(m, [length_m, 0.025, 0.025]);
+                let link_mass = mass_of(&link_name)?;
                 let body = bodies.insert(
                     RigidBodyBuilder::dynamic()
                         .pose(pose(&world_from_link))
-                        .additional_mass_properties(MassProperties::new(v(&com), m, inertia))
+                        .additional_mass_properties(link_mass)
                         .can_sleep(false),
                 );
                 // The joint turns about z of the previous DH frame; its frame's x is that axis.

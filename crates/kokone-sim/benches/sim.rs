@@ -1,0 +1,57 @@
+//! Simulation speed: `cargo bench -p kokone-sim`.
+//!
+//! - 10 s of the neutral stance (`Sim::step`, 2000 steps of 5 ms);
+//! - the golden two-cycle walk (`recordings/walk-analytic.mcap`): its recorded bytes written to a
+//!   `SimPort` at their recorded times, 20 s of robot time plus the 2 s settle, `/sim/*`
+//!   serialised as in a session.
+//!
+//! Robot seconds per wall second = simulated time ÷ the median.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use kokone_log::Topic;
+use kokone_model::Robot;
+use kokone_sim::{Sim, SimOptions, SimPort, hold};
+use kokone_ssc32::{Calibration, Port};
+
+fn sim(c: &mut Criterion) {
+    let robot = Robot::kokone();
+    let mut group = c.benchmark_group("sim");
+    group.sample_size(10);
+    group.bench_function("neutral stance, 10 s of robot time", |b| {
+        b.iter(|| {
+            let mut sim = Sim::new(&robot, SimOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+            black_box(hold(&mut sim, 10.0))
+        })
+    });
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../recordings/walk-analytic.mcap");
+    let rec = kokone_log::read(&std::fs::read(path).unwrap_or_default()).unwrap_or_else(|e| panic!("{e}"));
+    let sends: Vec<(Duration, Vec<u8>)> = rec
+        .on(Topic::Ssc32Tx)
+        .filter_map(|m| {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).ok()?;
+            let bytes: Vec<u8> = serde_json::from_value(v["bytes"].clone()).ok()?;
+            Some((Duration::from_nanos(m.log_time_ns), bytes))
+        })
+        .collect();
+    let calibration = Calibration::kokone(robot.description()).unwrap_or_else(|e| panic!("{e}"));
+    group.bench_function("the golden two-cycle walk's bytes, 22 s of robot time", |b| {
+        b.iter(|| {
+            let mut port = SimPort::new(&robot, &calibration, SimOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+            let mut records = 0;
+            for (at, bytes) in &sends {
+                port.wait(at.saturating_sub(port.now()));
+                let _ = port.write_bytes(bytes);
+                records += port.take_records(false).len();
+            }
+            records += port.take_records(true).len();
+            black_box(records)
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, sim);
+criterion_main!(benches);
