@@ -115,3 +115,22 @@ fn bad_simulator_flags_are_refused_with_the_field_named() {
     refused(&["walk", "--friction", "0.5"], "--sim");
     refused(&["replay", &golden("thesis-example-3.mcap"), "--sim", "--friction", "nan"], "friction");
 }
+
+#[test]
+fn plot_and_rerun_export_show_the_simulated_robot() {
+    let dir = scratch("sim-views");
+    let fall = golden("sim-fall-example-3.mcap");
+    let run = kokone(&["plot", &fall, "--out", dir.to_str().unwrap()]);
+    assert_eq!(run.status.code(), Some(0), "{}", String::from_utf8_lossy(&run.stderr));
+    let svg = std::fs::read_to_string(dir.join("simulated.svg")).unwrap();
+    assert!(svg.contains("FELL at 1.81 s"), "the verdict is the picture's title");
+    let rrd = dir.join("fall.rrd");
+    let run = kokone(&["export", "rerun", &fall, rrd.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert_eq!(run.status.code(), Some(0), "{}", String::from_utf8_lossy(&run.stderr));
+    let exported: usize = stdout.split_whitespace().nth(1).and_then(|n| n.parse().ok()).unwrap_or(0);
+    let path = std::path::Path::new(&fall);
+    let simulated: usize = ["/sim/state", "/sim/tf", "/sim/verdict"].iter().map(|t| messages(path, t).len()).sum();
+    assert!(simulated > 600 && exported > simulated, "every /sim/* message is exported: {stdout}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -4,7 +4,10 @@
 //!   the feet stood, and the path of the centre of mass's ground projection;
 //! - `ga-convergence.svg`: the GA's best fitness per generation, one curve per pose and leg
 //!   (restarts continue the curve), on a log scale, with the 0.001 target;
-//! - `joint-angles.svg`: the twelve leg joints over the session's time.
+//! - `joint-angles.svg`: the twelve leg joints over the session's time;
+//! - `simulated.svg` (recordings made with `--sim`): the hip's tilt over time against the fall
+//!   threshold, the planned and the simulated hip path, and the largest servo torque ÷ stall,
+//!   with the verdict in the title.
 
 use std::collections::BTreeMap;
 
@@ -50,6 +53,11 @@ pub fn plots(rec: &Recording) -> Result<Vec<(&'static str, String)>, PlotError> 
     let solutions: Vec<IkSolution> = rec.on(Topic::IkSolution).map(|m| m.decode()).collect::<Result<_, _>>()?;
     if !solutions.is_empty() {
         out.push(("joint-angles.svg", joints(&targets, &solutions)?));
+    }
+    let states: Vec<serde_json::Value> = rec.on(Topic::SimState).map(|m| m.decode()).collect::<Result<_, _>>()?;
+    if !states.is_empty() {
+        let verdict: Option<serde_json::Value> = rec.on(Topic::SimVerdict).next().map(|m| m.decode()).transpose()?;
+        out.push(("simulated.svg", simulated(&targets, &states, verdict.as_ref())?));
     }
     Ok(out)
 }
@@ -203,6 +211,117 @@ fn joints(targets: &[PlanTarget], solutions: &[IkSolution]) -> Result<String, Pl
             .label_font(("sans-serif", 11))
             .draw()
             .map_err(draw_error(P))?;
+        root.present().map_err(draw_error(P))?;
+    }
+    Ok(svg)
+}
+
+/// The simulated run: tilt, hip path (planned at each pose's end, simulated), torque ÷ stall.
+fn simulated(
+    targets: &[PlanTarget],
+    states: &[serde_json::Value],
+    verdict: Option<&serde_json::Value>,
+) -> Result<String, PlotError> {
+    const P: &str = "simulated";
+    let num = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+    let t: Vec<f64> = states.iter().map(|s| num(&s["time_s"])).collect();
+    let t_end = t.iter().copied().fold(0.0, f64::max).max(0.1);
+    let tilt: Vec<(f64, f64)> = states.iter().zip(&t).map(|(s, &t)| (t, num(&s["tilt_rad"]).to_degrees())).collect();
+    let torque: Vec<(f64, f64)> = states
+        .iter()
+        .zip(&t)
+        .map(|(s, &t)| {
+            let top = s["torque_ratio"].as_array().map_or(0.0, |a| a.iter().map(num).fold(0.0, f64::max));
+            (t, 100.0 * top)
+        })
+        .collect();
+    let hip = |i: usize| -> Vec<(f64, f64)> {
+        states.iter().zip(&t).map(|(s, &t)| (t, 100.0 * num(&s["hip_position_m"][i]))).collect()
+    };
+    let planned = |i: usize| -> Vec<(f64, f64)> {
+        let mut v = vec![];
+        for p in targets {
+            let q = &p.hip.position;
+            v.push((p.start_time_s + p.duration_s, 100.0 * if i == 0 { q.x } else { q.y }));
+        }
+        v
+    };
+    let title = match verdict {
+        Some(v) if v["fell"] == true => {
+            format!(
+                "Simulated: FELL at {:.2} s (largest tilt {:.1}°)",
+                num(&v["fell_at_s"]),
+                num(&v["max_tilt_rad"]).to_degrees()
+            )
+        }
+        Some(v) => format!(
+            "Simulated: stood (largest tilt {:.1}°, largest torque {:.0}% of stall)",
+            num(&v["max_tilt_rad"]).to_degrees(),
+            100.0 * num(&v["max_torque_ratio"])
+        ),
+        None => "Simulated (no verdict: the run did not finish)".to_string(),
+    };
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 900)).into_drawing_area();
+        root.fill(&WHITE).map_err(draw_error(P))?;
+        let root = root.titled(&title, ("sans-serif", 22)).map_err(draw_error(P))?;
+        let panels = root.split_evenly((3, 1));
+        let max_tilt = tilt.iter().map(|p| p.1).fold(50.0, f64::max);
+        let mut chart = ChartBuilder::on(&panels[0])
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t_end, 0.0..max_tilt * 1.05)
+            .map_err(draw_error(P))?;
+        chart.configure_mesh().x_desc("time (s)").y_desc("hip tilt (°)").draw().map_err(draw_error(P))?;
+        chart.draw_series(LineSeries::new(tilt, BLUE.stroke_width(2))).map_err(draw_error(P))?;
+        let fall = verdict.map_or(45.0, |v| num(&v["fall_tilt_rad"]).to_degrees());
+        chart.draw_series(LineSeries::new([(0.0, fall), (t_end, fall)], RED)).map_err(draw_error(P))?;
+        let series = [hip(0), hip(1), planned(0), planned(1)];
+        let (lo, hi) = series
+            .iter()
+            .flatten()
+            .filter(|p| p.1.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.1), b.max(p.1)));
+        let (lo, hi) = if lo.is_finite() { (lo - 1.0, hi + 1.0) } else { (-1.0, 1.0) };
+        let mut chart = ChartBuilder::on(&panels[1])
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t_end, lo..hi)
+            .map_err(draw_error(P))?;
+        chart.configure_mesh().x_desc("time (s)").y_desc("hip (cm)").draw().map_err(draw_error(P))?;
+        let labels = ["simulated x", "simulated y", "planned x (pose ends)", "planned y (pose ends)"];
+        let colors: [RGBAColor; 4] = [BLUE.mix(1.0), GREEN.mix(1.0), BLUE.mix(0.4), GREEN.mix(0.4)];
+        for (k, points) in series.into_iter().enumerate() {
+            let color = colors[k];
+            let width = if k < 2 { 2 } else { 1 };
+            chart
+                .draw_series(LineSeries::new(points, color.stroke_width(width)))
+                .map_err(draw_error(P))?
+                .label(labels[k])
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(draw_error(P))?;
+        let mut chart = ChartBuilder::on(&panels[2])
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t_end, 0.0..105.0)
+            .map_err(draw_error(P))?;
+        chart
+            .configure_mesh()
+            .x_desc("time (s)")
+            .y_desc("largest servo torque (% of stall)")
+            .draw()
+            .map_err(draw_error(P))?;
+        chart.draw_series(LineSeries::new(torque, MAGENTA.stroke_width(1))).map_err(draw_error(P))?;
         root.present().map_err(draw_error(P))?;
     }
     Ok(svg)

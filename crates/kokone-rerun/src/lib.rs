@@ -13,6 +13,9 @@
 //! | `joints/<joint>` | `/joint_states` | joint angles, degrees |
 //! | `pulses/<joint>` | `/ssc32/command` | servo pulses, µs |
 //! | `ssc32/commands`, `log`, `plan` | `/ssc32/command`, `/log`, `/plan/targets` | text logs |
+//! | `world/sim/hip/…` | `/sim/tf` | the simulated robot's frames, beside the planned ones |
+//! | `sim/tilt_deg`, `sim/max_torque_percent`, `sim/hip_m/{x,y,z}`, `world/sim_centre_of_pressure` | `/sim/state` | the simulated robot over time |
+//! | `sim/verdict` | `/sim/verdict` | text log |
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -73,7 +76,7 @@ pub fn export(rec: &Recording, path: &Path) -> Result<ExportReport, RerunError> 
         stream.set_time_sequence("pose", pose_at(m.log_time_ns));
         let mut converted = true;
         match topic {
-            Topic::Tf => {
+            Topic::Tf | Topic::SimTf => {
                 let tf: FrameTransforms = m.decode()?;
                 for t in &tf.transforms {
                     parents.entry(t.child_frame_id.clone()).or_insert_with(|| t.parent_frame_id.clone());
@@ -222,6 +225,38 @@ pub fn export(rec: &Recording, path: &Path) -> Result<ExportReport, RerunError> 
                     _ => rerun::TextLogLevel::INFO,
                 };
                 stream.log("log", &rerun::TextLog::new(l.message).with_level(level)).map_err(rr)?;
+            }
+            Topic::SimState => {
+                let state: serde_json::Value = m.decode()?;
+                let num = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+                stream
+                    .log("sim/tilt_deg", &rerun::Scalars::single(num(&state["tilt_rad"]).to_degrees()))
+                    .map_err(rr)?;
+                let top = state["torque_ratio"].as_array().map_or(0.0, |a| a.iter().map(num).fold(0.0, f64::max));
+                stream.log("sim/max_torque_percent", &rerun::Scalars::single(100.0 * top)).map_err(rr)?;
+                for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+                    let v = num(&state["hip_position_m"][k]);
+                    stream.log(format!("sim/hip_m/{axis}"), &rerun::Scalars::single(v)).map_err(rr)?;
+                }
+                if let Some(cop) = state["centre_of_pressure_m"].as_array() {
+                    let p = [num(&cop[0]) as f32, num(&cop[1]) as f32, 0.0];
+                    stream
+                        .log("world/sim_centre_of_pressure", &rerun::Points3D::new([p]).with_radii([0.004]))
+                        .map_err(rr)?;
+                }
+            }
+            Topic::SimVerdict => {
+                let v: serde_json::Value = m.decode()?;
+                let text = if v["fell"] == true {
+                    format!("simulated robot FELL at {:.2} s", v["fell_at_s"].as_f64().unwrap_or(f64::NAN))
+                } else {
+                    format!(
+                        "simulated robot stood; largest tilt {:.1}°",
+                        v["max_tilt_rad"].as_f64().unwrap_or(0.0).to_degrees()
+                    )
+                };
+                let level = if v["fell"] == true { rerun::TextLogLevel::ERROR } else { rerun::TextLogLevel::INFO };
+                stream.log("sim/verdict", &rerun::TextLog::new(text).with_level(level)).map_err(rr)?;
             }
             _ => converted = false,
         }
