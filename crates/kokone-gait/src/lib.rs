@@ -13,10 +13,12 @@
 use kokone_model::{ModelError, Side};
 use nalgebra::Isometry3;
 
+pub mod clearance;
 pub mod stability;
 pub mod targets;
 pub mod walk;
 
+pub use clearance::{Clearance, clearance};
 pub use kokone_model::frames::Support;
 pub use stability::{Stability, assess};
 pub use targets::{Keyframe, TargetsFile, plan_keyframes};
@@ -97,6 +99,21 @@ pub enum GaitError {
         margin_m: f64,
         /// The required margin.
         min_margin_m: f64,
+    },
+    /// A move between two poses brings the feet too close to each other or into the floor.
+    #[error(
+        "the move to pose {pose} brings the {what} to {:.1} mm (needs at least {:.1} mm); widen the stance, lift the foot higher or shorten the step",
+        value_m * 1000.0, min_m * 1000.0
+    )]
+    Clearance {
+        /// The pose the move goes to.
+        pose: u32,
+        /// What is too small.
+        what: &'static str,
+        /// Its value.
+        value_m: f64,
+        /// The least accepted.
+        min_m: f64,
     },
     /// A targets file is malformed.
     #[error("targets file: {message}")]

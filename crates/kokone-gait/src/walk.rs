@@ -230,6 +230,11 @@ impl Planner<'_> {
     }
 }
 
+/// The smallest gap the walk keeps between the soles seen from above, also between keyframes.
+pub const MIN_FOOT_GAP_M: f64 = 0.002;
+/// How far below the floor a moving sole's planned path may dip (rounding).
+pub const MAX_FLOOR_PENETRATION_M: f64 = 0.0005;
+
 /// Plans the thesis' static walk for `robot`.
 pub fn plan_walk(robot: &Robot, params: &WalkParams) -> Result<Vec<PlannedPose>, GaitError> {
     params.validate()?;
@@ -273,5 +278,23 @@ pub fn plan_walk(robot: &Robot, params: &WalkParams) -> Result<Vec<PlannedPose>,
     // standing height: a fully stretched leg sits on the knee's range limit with a single exact
     // solution, where the GA converges slowly or not at all (seen: pose "raise-hip", seed 3).
     planner.pose("close/centre-hip", Support::Double, HipRule::Centred { height_m: hip_height_m })?;
+    // Between the keyframes too: the soles apart, a lifted foot off the floor.
+    let c = crate::clearance(robot, &planner.poses);
+    if c.min_gap_m < MIN_FOOT_GAP_M {
+        return Err(GaitError::Clearance {
+            pose: c.min_gap_pose,
+            what: "gap between the soles",
+            value_m: c.min_gap_m,
+            min_m: MIN_FOOT_GAP_M,
+        });
+    }
+    if c.min_swing_height_m < -MAX_FLOOR_PENETRATION_M {
+        return Err(GaitError::Clearance {
+            pose: c.min_swing_pose,
+            what: "height of the moving sole above the floor",
+            value_m: c.min_swing_height_m,
+            min_m: -MAX_FLOOR_PENETRATION_M,
+        });
+    }
     Ok(planner.poses)
 }

@@ -201,3 +201,27 @@ fn interpolated_walk_passes_through_every_keyframe() {
         }
     }
 }
+
+/// Between keyframes (joints moving linearly, as the board moves them) the thesis' walk keeps
+/// its soles apart and its lifted foot off the floor; a step across the other foot does not.
+#[test]
+fn the_walk_keeps_clearance_between_keyframes() {
+    let robot = kokone_model::Robot::kokone();
+    let plan = kokone_gait::plan_walk(&robot, &kokone_gait::WalkParams::default()).unwrap();
+    let c = kokone_gait::clearance(&robot, &plan);
+    // The stance is 4.5 cm between the ankles and the soles are 4 cm wide: 5 mm apart.
+    assert!(c.min_gap_m > 0.004 && c.min_gap_m < 0.0055, "{c:?}");
+    assert!(c.min_swing_height_m > -1e-6, "the lifted foot stays above the floor: {c:?}");
+    // The left foot lifted, moved inwards over the right one and put down: the soles overlap.
+    let pose = |x: f64, y: f64, z: f64| serde_json::json!({"position": {"x": x, "y": y, "z": z}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}});
+    let key = |hip_y: f64, left_y: f64, left_z: f64| serde_json::json!({"duration_s": 0.8, "hip": pose(0.0, hip_y, 0.208), "right_foot": pose(0.0, -0.0225, 0.0), "left_foot": pose(0.0, left_y, left_z)});
+    let file = serde_json::json!({"format": "kokone-targets", "format_version": 1, "name": "crossing",
+        "keyframes": [key(0.0, 0.0225, 0.0), key(-0.02, 0.0225, 0.0), key(-0.02, 0.0225, 0.01), key(-0.02, 0.005, 0.01), key(-0.02, 0.005, 0.0)]});
+    let file: TargetsFile = serde_json::from_value(file).unwrap();
+    let plan = plan_keyframes(&robot, &file, f64::NEG_INFINITY).unwrap();
+    let crossing = kokone_gait::clearance(&robot, &plan);
+    assert_eq!(crossing.min_gap_m, 0.0, "{crossing:?}");
+    // Already while it moves inwards, lifted: seen from above the soles overlap (the standing
+    // foot's ankle stands far higher than a 1 cm lift).
+    assert_eq!(crossing.min_gap_pose, 3, "{crossing:?}");
+}
