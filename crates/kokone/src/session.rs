@@ -119,7 +119,7 @@ pub fn session(
     }
     let port = transport.as_ref().map(|t| t.port().as_ref());
     let code = ended(result, &out_path, |summary| {
-        print_summary(&out_path, plan, &summary, &counts)?;
+        print_summary(robot, &out_path, plan, &summary, &counts)?;
         if let Some(report) = port.and_then(|p| p.report()) {
             io::print(&format!("{report}\n"))?;
         }
@@ -158,17 +158,32 @@ pub fn ended<T>(
 }
 
 fn print_summary(
+    robot: &Robot,
     out: &Path,
     plan: &[PlannedPose],
     summary: &Summary,
     counts: &BTreeMap<Topic, u64>,
 ) -> anyhow::Result<()> {
     let total: u64 = counts.values().sum();
+    // The simulator's channels are declared when first written.
+    let simulated = counts.keys().any(|t| Topic::SIM.contains(t));
+    let declared = Topic::ALL.len() + if simulated { Topic::SIM.len() } else { 0 };
+    let c = kokone_gait::clearance(robot, plan);
+    let clearance = if plan.len() > 1 {
+        format!(
+            "between keyframes: soles at least {:.1} mm apart (move to pose {}); lowest moving sole {:.1} mm {} the floor\n",
+            c.min_gap_m * 1000.0,
+            c.min_gap_pose,
+            c.min_swing_height_m.abs() * 1000.0,
+            if c.min_swing_height_m >= -1e-9 { "above" } else { "below" }
+        )
+    } else {
+        String::new()
+    };
     io::print(&format!(
-        "recorded {}\n{}messages: {total} on {} of the {} channels declared\n",
+        "recorded {}\n{}{clearance}messages: {total} on {} of the {declared} channels declared\n",
         out.display(),
         summary.text(plan),
         counts.len(),
-        Topic::ALL.len()
     ))
 }
