@@ -5,8 +5,9 @@
 //! the lowest point of a lifted sole.
 
 use kokone_model::{LegJoints, Robot, Side};
-use nalgebra::{Isometry3, Point3};
+use nalgebra::Point3;
 
+use crate::stability::{convex_hull, signed_margin, sole_corners_3d};
 use crate::{PlannedPose, Support};
 
 /// Samples per move.
@@ -30,44 +31,17 @@ fn lerp(a: &LegJoints, b: &LegJoints, u: f64) -> LegJoints {
     std::array::from_fn(|i| a[i] + u * (b[i] - a[i]))
 }
 
-/// The four corners of a sole (bottom face) in the world.
-fn corners(robot: &Robot, world_from_foot: &Isometry3<f64>) -> [Point3<f64>; 4] {
-    let foot = &robot.description().foot;
-    let [cx, cy] = foot.sole_centre_in_foot_m;
-    let (hx, hy) = (foot.length_m / 2.0, foot.width_m / 2.0);
-    [(hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy)].map(|(dx, dy)| world_from_foot * Point3::new(cx + dx, cy + dy, 0.0))
-}
-
-/// Distance from `p` to the segment `a`–`b` in the plane.
-fn to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
-    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-    let len2 = dx * dx + dy * dy;
-    let u = if len2 > 0.0 { (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0) } else { 0.0 };
-    ((p[0] - a[0] - u * dx).powi(2) + (p[1] - a[1] - u * dy).powi(2)).sqrt()
-}
-
-/// Whether `p` lies inside the convex quadrilateral `q` (corners in order).
-fn inside(p: [f64; 2], q: &[[f64; 2]; 4]) -> bool {
-    let side = |a: [f64; 2], b: [f64; 2]| (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
-    let s: Vec<f64> = (0..4).map(|i| side(q[i], q[(i + 1) % 4])).collect();
-    s.iter().all(|&v| v >= 0.0) || s.iter().all(|&v| v <= 0.0)
-}
-
-/// The gap between two convex quadrilaterals in the plane; 0 or less when they overlap.
-pub fn gap_m(a: &[[f64; 2]; 4], b: &[[f64; 2]; 4]) -> f64 {
-    if a.iter().any(|&p| inside(p, b)) || b.iter().any(|&p| inside(p, a)) {
-        return 0.0;
-    }
+/// The gap between two convex polygons in the plane (any vertex order); 0 when they overlap.
+/// The closest points of two disjoint convex polygons include a vertex of one of them.
+pub fn gap_m(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    let (ha, hb) = (convex_hull(a), convex_hull(b));
     let mut d = f64::INFINITY;
-    for i in 0..4 {
-        for &p in a {
-            d = d.min(to_segment(p, b[i], b[(i + 1) % 4]));
-        }
-        for &p in b {
-            d = d.min(to_segment(p, a[i], a[(i + 1) % 4]));
+    for (points, hull) in [(a, &hb), (b, &ha)] {
+        for &p in points {
+            d = d.min(-signed_margin(hull, p));
         }
     }
-    d
+    d.max(0.0)
 }
 
 /// The clearance of `plan`'s moves, each joint moving linearly in time (the board's group
@@ -96,7 +70,7 @@ pub fn clearance(robot: &Robot, plan: &[PlannedPose]) -> Clearance {
             let world_from_hip = world_from_reference * hip_from_reference.inverse();
             let feet = Side::BOTH
                 .map(|side| world_from_hip * robot.leg(side).hip_from_foot(&joints[usize::from(side == Side::Left)]));
-            let soles = feet.map(|f| corners(robot, &f));
+            let soles = feet.map(|f| sole_corners_3d(robot, &f));
             let flat = |c: &[Point3<f64>; 4]| c.map(|p| [p.x, p.y]);
             let gap = gap_m(&flat(&soles[0]), &flat(&soles[1]));
             if gap < worst.min_gap_m {

@@ -22,13 +22,16 @@ pub struct Stability {
 
 /// The four corners of a foot's sole on the ground, in the world frame.
 pub fn sole_corners(robot: &Robot, world_from_foot: &Isometry3<f64>) -> [[f64; 2]; 4] {
+    sole_corners_3d(robot, world_from_foot).map(|p| [p.x, p.y])
+}
+
+/// The four corners of a foot's sole (its bottom face) in the world frame, with their height.
+pub fn sole_corners_3d(robot: &Robot, world_from_foot: &Isometry3<f64>) -> [Point3<f64>; 4] {
     let foot = &robot.description().foot;
     let [cx, cy] = foot.sole_centre_in_foot_m;
     let (hx, hy) = (foot.length_m / 2.0, foot.width_m / 2.0);
-    [(hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy)].map(|(dx, dy)| {
-        let p = world_from_foot.transform_point(&Point3::new(cx + dx, cy + dy, 0.0));
-        [p.x, p.y]
-    })
+    [(hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy)]
+        .map(|(dx, dy)| world_from_foot.transform_point(&Point3::new(cx + dx, cy + dy, 0.0)))
 }
 
 /// Convex hull (Andrew's monotone chain), counter-clockwise, without repeated points.

@@ -31,7 +31,7 @@ pub use state::{SimState, Verdict, hold};
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
     /// A model figure outside its physical range.
-    #[error("simulator option {field} = {value} is outside its physical range {min}..={max}")]
+    #[error("simulator option {field} = {} is outside its physical range {min}..={max}", kokone_model::Num(*value))]
     OutOfRange {
         /// The field.
         field: &'static str,
@@ -73,14 +73,24 @@ pub struct SimOptions {
     pub substeps: usize,
 }
 
+impl SimOptions {
+    /// The defaults for `robot`: its description's servo, and the figures below.
+    pub fn for_robot(robot: &Robot) -> Result<Self, SimError> {
+        Ok(SimOptions { servo: ServoModel::from_description(&robot.description().servo_model)?, ..Self::default() })
+    }
+}
+
 impl Default for SimOptions {
+    /// The built-in Kokone's (its description has every servo figure; tested).
     fn default() -> Self {
+        let servo = ServoModel::from_description(&Robot::kokone().description().servo_model)
+            .unwrap_or_else(|e| unreachable!("the built-in description's servo is complete: {e}"));
         // Step 5 ms with one substep: 77× real time on one core, and the sanity cases' verdicts
         // and largest tilts agree with 1 ms × 4 substeps within 0.3° (tests/sanity.rs).
         // Friction 0.8: rubber-soled hobby feet on a table top (0.6–1.0 measured for rubber on
         // wood and laminate); the sweep in BENCHMARKS.md varies it.
         SimOptions {
-            servo: ServoModel::default(),
+            servo,
             friction: 0.8,
             mass_scale: 1.0,
             initial_pitch_rad: 0.0,
@@ -146,7 +156,6 @@ pub struct Sim {
     joints: Vec<SimJoint>,
     soles: [ColliderHandle; 2],
     floor: ColliderHandle,
-    torso: ColliderHandle,
     commanded_rad: [f64; 2 * LEG_JOINTS],
     torque_n_m: [f64; 2 * LEG_JOINTS],
     time_s: f64,
@@ -224,7 +233,7 @@ impl Sim {
                 .additional_mass_properties(hip_mass)
                 .can_sleep(false),
         );
-        let torso = colliders.insert_with_parent(
+        colliders.insert_with_parent(
             ColliderBuilder::cuboid(0.04, 0.05, 0.06)
                 .translation(Vector::new(0.0, 0.0, 0.075))
                 .density(0.0)
@@ -327,7 +336,6 @@ impl Sim {
             joints,
             soles: [soles[0], soles[1]],
             floor,
-            torso,
             torque_n_m: [0.0; 2 * LEG_JOINTS],
             time_s: 0.0,
             sole_half_m,

@@ -3,13 +3,12 @@
 //! instant (the board interpolates group moves frame by frame, as the real one), through the
 //! calibration; a servo that has had no pulse yet holds its neutral angle.
 
-use std::collections::VecDeque;
 use std::time::Duration;
 
 use kokone_log::foxglove::{FrameTransform, FrameTransforms, Quaternion, Time, Vector3 as FoxVector3};
 use kokone_model::{LEG_JOINTS, Robot, Side, frames};
 use kokone_ssc32::board::Board;
-use kokone_ssc32::{BYTE_TIME, Calibration, Port, PortRecord, Ssc32Error};
+use kokone_ssc32::{BYTE_TIME, Calibration, EmulatedPort, Port, PortRecord, Ssc32Error};
 use nalgebra::{Isometry3, Quaternion as NaQuaternion, Translation3, UnitQuaternion};
 
 use crate::state::Judge;
@@ -33,9 +32,8 @@ struct Servo {
 /// The simulated robot behind an SSC-32, on a virtual clock.
 #[derive(Debug)]
 pub struct SimPort {
-    board: Board,
-    now: Duration,
-    pending: VecDeque<u8>,
+    /// The board on its virtual clock (the emulator port's own code).
+    emulator: EmulatedPort,
     sim: Sim,
     robot: Robot,
     servos: Vec<Servo>,
@@ -77,9 +75,7 @@ impl SimPort {
         }
         let dt = Duration::from_secs_f64(options.dt_s);
         Ok(SimPort {
-            board: Board::new(),
-            now: Duration::ZERO,
-            pending: VecDeque::new(),
+            emulator: EmulatedPort::new(),
             sim,
             robot: robot.clone(),
             servos,
@@ -101,7 +97,7 @@ impl SimPort {
 
     /// The board.
     pub fn board(&self) -> &Board {
-        &self.board
+        self.emulator.board()
     }
 
     /// Tells the verdict how far the plan moves the hip (x, y), metres.
@@ -127,7 +123,7 @@ impl SimPort {
                 return;
             }
             for servo in &self.servos {
-                if let Some(pulse) = self.board.pulse_width_us(servo.channel, sim_now) {
+                if let Some(pulse) = self.emulator.board().pulse_width_us(servo.channel, sim_now) {
                     let angle = (pulse - servo.zero_pulse_width_us) / (servo.direction * servo.us_per_rad);
                     self.sim.command(&servo.joint, angle);
                 }
@@ -199,37 +195,27 @@ impl Port for SimPort {
     }
 
     fn write_bytes(&mut self, bytes: &[u8]) -> Result<(), Ssc32Error> {
-        for &b in bytes {
-            self.now += BYTE_TIME;
-            self.advance_to(self.now);
-            let answer = self.board.receive(&[b], self.now);
-            self.pending.extend(answer);
+        // The physics reaches each byte's arrival before the board sees the byte.
+        for b in bytes {
+            self.advance_to(self.emulator.now() + BYTE_TIME);
+            self.emulator.write_bytes(std::slice::from_ref(b))?;
         }
         Ok(())
     }
 
     fn read_bytes(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, Ssc32Error> {
-        if self.pending.is_empty() {
-            self.now += timeout;
-            self.advance_to(self.now);
-            return Ok(0);
-        }
-        let n = buf.len().min(self.pending.len());
-        for slot in buf.iter_mut().take(n) {
-            *slot = self.pending.pop_front().unwrap_or_default();
-            self.now += BYTE_TIME;
-        }
-        self.advance_to(self.now);
+        let n = self.emulator.read_bytes(buf, timeout)?;
+        self.advance_to(self.emulator.now());
         Ok(n)
     }
 
     fn now(&self) -> Duration {
-        self.now
+        self.emulator.now()
     }
 
     fn wait(&mut self, dt: Duration) {
-        self.now += dt;
-        self.advance_to(self.now);
+        self.emulator.wait(dt);
+        self.advance_to(self.emulator.now());
     }
 
     fn is_real_time(&self) -> bool {
@@ -237,16 +223,15 @@ impl Port for SimPort {
     }
 
     fn emulator_received(&self) -> Option<Vec<u8>> {
-        Some(self.board.received_bytes())
+        self.emulator.emulator_received()
     }
 
     fn take_records(&mut self, end: bool) -> Vec<PortRecord> {
         if end && self.verdict.is_none() {
-            self.now += Duration::from_secs_f64(self.sim.options().settle_s);
-            self.advance_to(self.now);
+            self.wait(Duration::from_secs_f64(self.sim.options().settle_s));
             let verdict = self.judge.verdict(self.sim.options(), self.planned_hip_travel_m);
             if let Ok(json) = serde_json::to_vec(&verdict) {
-                self.records.push(PortRecord { topic: "/sim/verdict", time: self.now, json });
+                self.records.push(PortRecord { topic: "/sim/verdict", time: self.emulator.now(), json });
             }
             self.verdict = Some(verdict);
         }

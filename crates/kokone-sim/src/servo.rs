@@ -25,25 +25,26 @@ pub struct ServoModel {
 }
 
 impl ServoModel {
-    /// An analog micro servo of the BMS-380MAX's figures.
-    ///
-    /// Sources: stall torque and speed from the thesis' servo table (BMS-380MAX, 4.8 V). The
-    /// position loop of an analog hobby servo is a proportional controller whose output
-    /// saturates within a few degrees of error; we take full torque at 5° (0.087 rad) and a
-    /// deadband of 4 µs of pulse (the usual specification of analog servos, ≈ 0.36° at the
-    /// calibration's ~11 µs per degree). Damping: the motor's back-EMF at the gearbox, the
-    /// stall torque divided by the no-load speed (0.063 N·m·s/rad), halved for the driver's
-    /// partial braking. Rotor inertia: a 6 mm coreless-class rotor (~1e-8 kg·m²) times the
-    /// square of a ~250:1 gear ratio ≈ 6e-4 kg·m², an estimate.
-    pub fn bms380max() -> Self {
-        ServoModel {
-            stall_torque_n_m: 0.4119,
-            no_load_speed_rad_s: 6.544984694978735,
-            full_torque_error_rad: 5f64.to_radians(),
-            deadband_rad: 0.36f64.to_radians(),
-            damping_n_m_s_per_rad: 0.4119 / 6.544984694978735 / 2.0,
-            rotor_inertia_kg_m2: 6e-4,
-        }
+    /// The servo of a robot description (`servo_model`, with its sources there); every figure
+    /// the simulator needs must be given.
+    pub fn from_description(servo: &kokone_model::description::ServoModel) -> Result<Self, SimError> {
+        let need = |value: Option<f64>, field: &str| {
+            value.ok_or_else(|| SimError::Robot {
+                problem: format!(
+                    "servo_model.{field} is missing; the simulator needs it (see the built-in kokone.json)"
+                ),
+            })
+        };
+        let model = ServoModel {
+            stall_torque_n_m: need(servo.stall_torque_n_m, "stall_torque_n_m")?,
+            no_load_speed_rad_s: servo.speed_rad_per_s,
+            full_torque_error_rad: need(servo.full_torque_error_rad, "full_torque_error_rad")?,
+            deadband_rad: need(servo.deadband_rad, "deadband_rad")?,
+            damping_n_m_s_per_rad: need(servo.damping_n_m_s_per_rad, "damping_n_m_s_per_rad")?,
+            rotor_inertia_kg_m2: need(servo.rotor_inertia_kg_m2, "rotor_inertia_kg_m2")?,
+        };
+        model.validate()?;
+        Ok(model)
     }
 
     /// The proportional gain, N·m/rad.
@@ -78,11 +79,5 @@ impl ServoModel {
         } else {
             self.stall_torque_n_m
         }
-    }
-}
-
-impl Default for ServoModel {
-    fn default() -> Self {
-        ServoModel::bms380max()
     }
 }

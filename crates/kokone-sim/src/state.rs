@@ -186,33 +186,12 @@ impl Sim {
         let t = self.colliders[self.soles[side_index(side)]].position().translation;
         [t.x, t.y]
     }
-
-    /// Whether the torso collider exists (for the tests: the body was built whole).
-    pub fn has_torso(&self) -> bool {
-        self.colliders.get(self.torso).is_some()
-    }
 }
 
-/// Whether `p` lies inside the convex hull of `points` (on its edge counts): no line through
-/// two of the points has every point on one side and `p` strictly on the other.
+/// Whether `p` lies inside the convex hull of `points` (on its edge counts), by the planner's
+/// own hull and margin.
 pub(crate) fn inside_hull(points: &[[f64; 2]], p: &[f64; 2]) -> bool {
-    if points.len() < 3 {
-        return false;
-    }
-    let cross =
-        |a: &[f64; 2], b: &[f64; 2], c: &[f64; 2]| (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
-    for (i, a) in points.iter().enumerate() {
-        for b in &points[i + 1..] {
-            let sides: Vec<f64> = points.iter().map(|c| cross(a, b, c)).collect();
-            let all_left = sides.iter().all(|&s| s >= -1e-12);
-            let all_right = sides.iter().all(|&s| s <= 1e-12);
-            let s = cross(a, b, p);
-            if (all_left && s < -1e-12) || (all_right && s > 1e-12) {
-                return false;
-            }
-        }
-    }
-    true
+    kokone_gait::stability::signed_margin(&kokone_gait::stability::convex_hull(points), *p) >= 0.0
 }
 
 /// A recorded figure to 1e-7 of its unit (0.1 µm, 0.1 µrad): the state log's resolution.
@@ -321,7 +300,7 @@ impl Judge {
     }
 }
 
-/// Runs `sim` for `duration_s` holding its commands, judging every `every` steps.
+/// Runs `sim` for `duration_s` holding its commands, judging the state every 10 steps.
 pub fn hold(sim: &mut Sim, duration_s: f64) -> Verdict {
     let mut judge = Judge::new();
     let steps = (duration_s / sim.options.dt_s).round() as u64;

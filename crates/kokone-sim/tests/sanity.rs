@@ -84,3 +84,15 @@ fn droop_compensation_brings_the_joints_to_the_plan() {
     assert!(plain > 1f64.to_radians(), "the servos droop without compensation: {plain}");
     assert!(better < plain / 3.0, "plain {plain} rad, compensated {better} rad");
 }
+
+/// The default servo is the description's, and a description without it is refused by name.
+#[test]
+fn the_servo_comes_from_the_robot_description() {
+    let robot = Robot::kokone();
+    assert_eq!(SimOptions::for_robot(&robot).unwrap(), SimOptions::default());
+    let servo = robot.description().servo_model.clone();
+    assert_eq!(kokone_sim::ServoModel::from_description(&servo).unwrap().stall_torque_n_m, 0.4119);
+    let missing = kokone_model::description::ServoModel { full_torque_error_rad: None, ..servo };
+    let e = kokone_sim::ServoModel::from_description(&missing).unwrap_err();
+    assert!(e.to_string().contains("servo_model.full_torque_error_rad"), "{e}");
+}

@@ -61,7 +61,8 @@ pub struct PortArgs {
     pub flow_control: FlowArg,
 }
 
-/// The simulator's model: every flag defaults to `kokone_sim::SimOptions::default()`.
+/// The simulator's model: every flag defaults to `kokone_sim::SimOptions::for_robot` (the
+/// description's servo).
 #[derive(Debug, Clone, Args)]
 pub struct SimArgs {
     /// Servo stall torque, N·m (BMS-380MAX at 4.8 V: 0.412).
@@ -88,9 +89,9 @@ pub struct SimArgs {
 }
 
 impl SimArgs {
-    /// The options given on top of the defaults, checked.
-    pub fn options(&self) -> anyhow::Result<SimOptions> {
-        let d = SimOptions::default();
+    /// The options given on top of `robot`'s defaults, checked.
+    pub fn options(&self, robot: &Robot) -> anyhow::Result<SimOptions> {
+        let d = SimOptions::for_robot(robot).context("--sim cannot run with this robot description")?;
         let servo = ServoModel {
             stall_torque_n_m: self.servo_stall_torque_n_m.unwrap_or(d.servo.stall_torque_n_m),
             no_load_speed_rad_s: self.servo_speed_rad_s.unwrap_or(d.servo.no_load_speed_rad_s),
@@ -117,8 +118,8 @@ impl SimArgs {
 pub enum PortChoice {
     /// An SSC-32: real, emulated or mocked.
     Board(PortSpec),
-    /// The simulated robot.
-    Sim(Box<SimOptions>),
+    /// The simulated robot, with these flags on top of the robot's defaults.
+    Sim(Box<SimArgs>),
 }
 
 impl PortChoice {
@@ -127,8 +128,9 @@ impl PortChoice {
         let guard = MotionGuard::new(calibration);
         Ok(match self {
             PortChoice::Board(spec) => kokone_ssc32::open(spec, guard)?,
-            PortChoice::Sim(options) => {
-                let port = SimPort::new(robot, calibration, **options).context("the simulator cannot start")?;
+            PortChoice::Sim(flags) => {
+                let port =
+                    SimPort::new(robot, calibration, flags.options(robot)?).context("the simulator cannot start")?;
                 Transport::new(Box::new(port) as Box<dyn Port>, guard)
             }
         })
@@ -148,7 +150,7 @@ impl PortArgs {
     /// The port or simulator asked for, `default` if none was; `None` for `--no-port`.
     pub fn choice(&self, default: PortSpec) -> anyhow::Result<Option<PortChoice>> {
         if self.sim {
-            return Ok(Some(PortChoice::Sim(Box::new(self.sim_model.options()?))));
+            return Ok(Some(PortChoice::Sim(Box::new(self.sim_model.clone()))));
         }
         Ok(self.spec(default).map(PortChoice::Board))
     }
