@@ -92,7 +92,10 @@ fn a_dry_run_opens_no_port_and_writes_nothing() {
         }
         let stdout = ok(&args);
         assert!(stdout.contains("nothing was sent"), "{args:?}: {stdout}");
-        assert!(stdout.lines().filter(|l| l.contains("#0P")).count() == 25, "{args:?}: 25 frames\n{stdout}");
+        assert!(
+            stdout.lines().filter(|l| l.contains("#0P")).count() == 26,
+            "{args:?}: 26 frames (the start frame and 25 poses)\n{stdout}"
+        );
         assert_eq!(listing(&dir), before, "{args:?} wrote nothing");
     }
     // --from re-runs on the plan's schedule: the resend options are refused, not ignored.

@@ -22,14 +22,14 @@ fn replay_to_the_emulator_records_what_was_sent_and_the_jitter() {
     let dir = scratch("emulator");
     let out = dir.join("r.mcap");
     let stdout = ok(&["replay", &golden("walk-analytic.mcap"), "--out", out.to_str().unwrap()]);
-    assert!(stdout.contains("replayed 25 frames"), "{stdout}");
+    assert!(stdout.contains("replayed 26 frames"), "the start frame and 25 poses: {stdout}");
     let v: Value = serde_json::from_str(&ok(&["inspect", "--json", out.to_str().unwrap()])).unwrap();
     let count = |t: &str| {
         v["channels"].as_array().unwrap().iter().find(|c| c["topic"] == t).unwrap()["messages"].as_u64().unwrap()
     };
-    assert_eq!(count("/replay/frame"), 25);
-    assert_eq!(count("/ssc32/command"), 25);
-    assert_eq!(count("/ssc32/tx"), 25);
+    assert_eq!(count("/replay/frame"), 26);
+    assert_eq!(count("/ssc32/command"), 26);
+    assert_eq!(count("/ssc32/tx"), 26);
     // Twice, twice as fast, a window only.
     let stdout = ok(&[
         "replay",
@@ -52,7 +52,7 @@ fn replay_to_the_emulator_records_what_was_sent_and_the_jitter() {
 #[test]
 fn dry_run_prints_the_frames_and_sends_nothing() {
     let stdout = ok(&["replay", &golden("walk-analytic.mcap"), "--dry-run", "--port", "/dev/kokone-never-opened"]);
-    assert_eq!(stdout.lines().filter(|l| l.contains("#0P")).count(), 25);
+    assert_eq!(stdout.lines().filter(|l| l.contains("#0P")).count(), 26, "the start frame and 25 poses");
     assert!(stdout.contains("nothing was sent"));
 }
 
@@ -102,7 +102,7 @@ fn refusals_foreign_calibration_unsafe_frames_truncated_files_missing_ports() {
     refused(&["--calibration", cal_path, "replay", &walk, "--out", out], "another calibration than the current one");
     refused(
         &["--calibration", cal_path, "replay", &walk, "--force", "--out", out],
-        "right_knee_pitch (channel 3) would get 1496 µs, outside its limits [1000, 1400] µs; nothing was sent",
+        "right_knee_pitch (channel 3) would get 2000 µs, outside its limits [1000, 1400] µs; nothing was sent",
     );
     assert!(!Path::new(out).exists(), "nothing was recorded or sent");
     // A truncated recording: the complete frames are replayed, then a clear error.

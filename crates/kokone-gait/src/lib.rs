@@ -15,12 +15,14 @@ use nalgebra::Isometry3;
 
 pub mod clearance;
 pub mod stability;
+pub mod stiffness;
 pub mod targets;
 pub mod walk;
 
 pub use clearance::{Clearance, clearance};
 pub use kokone_model::frames::Support;
 pub use stability::{Stability, assess};
+pub use stiffness::{StanceLimit, check_stance_stiffness, stance_limit};
 pub use targets::{Keyframe, TargetsFile, plan_keyframes};
 pub use walk::{WalkParams, plan_walk};
 
@@ -59,6 +61,39 @@ impl PlannedPose {
     /// A foot in the hip frame: what the IK stage solves.
     pub fn hip_from_foot(&self, side: Side) -> Isometry3<f64> {
         self.world_from_hip.inverse() * self.world_from_foot(side)
+    }
+}
+
+/// The neutral stance (every joint at its neutral angle, both feet down, the right foot at
+/// `world_from_right_foot`): the pose the robot is taken to rest in before a session, which
+/// the session sends first (see `kokone_pipeline`). `index` and `phase` name it.
+pub fn standing_pose(
+    robot: &kokone_model::Robot,
+    index: u32,
+    phase: &str,
+    world_from_right_foot: &Isometry3<f64>,
+) -> PlannedPose {
+    let joints = [robot.leg(Side::Right).neutral(), robot.leg(Side::Left).neutral()];
+    let world_from_hip = world_from_right_foot * robot.leg(Side::Right).hip_from_foot(&joints[0]).inverse();
+    let world_from_left_foot = world_from_hip * robot.leg(Side::Left).hip_from_foot(&joints[1]);
+    let com = world_from_hip * nalgebra::Point3::from(robot.centre_of_mass_in_hip(&joints[0], &joints[1]));
+    let polygon = stability::support_polygon(robot, Support::Double, world_from_right_foot, &world_from_left_foot);
+    let margin_m = stability::signed_margin(&polygon, [com.x, com.y]);
+    PlannedPose {
+        index,
+        phase: phase.to_string(),
+        support: Support::Double,
+        duration_s: 0.0,
+        world_from_hip,
+        world_from_right_foot: *world_from_right_foot,
+        world_from_left_foot,
+        other_joints_rad: robot.description().other_joints.iter().map(|j| (j.name.clone(), j.neutral_rad)).collect(),
+        stability: Stability {
+            com_world_m: [com.x, com.y, com.z],
+            support_polygon_m: polygon,
+            margin_m,
+            joints_rad: joints,
+        },
     }
 }
 
@@ -114,6 +149,25 @@ pub enum GaitError {
         value_m: f64,
         /// The least accepted.
         min_m: f64,
+    },
+    /// A one-foot pose needs stiffer servos than the description's: it would buckle.
+    #[error(
+        "pose {pose}: on the {side} foot alone the servos must give full torque within {:.2}° of error (stiffness {:.2} N·m/rad); the description's servo gives it at {:.2}° ({:.2} N·m/rad), so the robot would buckle; use stiffer servos (servo_model.full_torque_error_rad) or keep both feet down",
+        critical_rad.to_degrees(), critical_stiffness_n_m_per_rad, full_torque_error_rad.to_degrees(), stiffness_n_m_per_rad
+    )]
+    TooCompliant {
+        /// The pose.
+        pose: u32,
+        /// The standing foot.
+        side: &'static str,
+        /// The description's compliance.
+        full_torque_error_rad: f64,
+        /// The largest compliance that holds the pose.
+        critical_rad: f64,
+        /// The description's stiffness (stall ÷ compliance).
+        stiffness_n_m_per_rad: f64,
+        /// The smallest stiffness that holds the pose.
+        critical_stiffness_n_m_per_rad: f64,
     },
     /// A targets file is malformed.
     #[error("targets file: {message}")]

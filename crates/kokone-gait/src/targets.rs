@@ -153,5 +153,6 @@ pub fn plan_keyframes(robot: &Robot, file: &TargetsFile, min_margin_m: f64) -> R
             stability,
         });
     }
+    crate::check_stance_stiffness(robot, &poses)?;
     Ok(poses)
 }

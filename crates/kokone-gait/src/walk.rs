@@ -296,5 +296,6 @@ pub fn plan_walk(robot: &Robot, params: &WalkParams) -> Result<Vec<PlannedPose>,
             min_m: -MAX_FLOOR_PENETRATION_M,
         });
     }
+    crate::check_stance_stiffness(robot, &planner.poses)?;
     Ok(planner.poses)
 }

@@ -109,6 +109,86 @@ impl Robot {
     }
 }
 
+/// How stiff the standing leg's servos must be for a one-foot pose to be a stable equilibrium.
+///
+/// The standing sole is held by the floor; the robot above it is a chain of six compliant
+/// servos. Its potential energy is `M g z_com` plus each servo's `½ k δ²`. Gravity's Hessian
+/// with respect to the six joints (`gravity_hessian_n_m_per_rad`, by central differences of the
+/// centre of mass's height) is not positive definite: leaning lowers the centre of mass. The pose
+/// stands only if `k I + H` is positive definite, i.e. `k` above `critical_stiffness_n_m_per_rad`
+/// = −λ_min(H); a softer servo buckles whatever angles it is commanded (an open-loop command moves
+/// the equilibrium, not its stability).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StanceStiffness {
+    /// The standing leg.
+    pub side: Side,
+    /// Gravity's Hessian of the potential energy with respect to the standing leg's joints.
+    pub gravity_hessian_n_m_per_rad: [[f64; 6]; 6],
+    /// −λ_min of the Hessian: the smallest servo stiffness (equal for all six) that holds the pose.
+    pub critical_stiffness_n_m_per_rad: f64,
+    /// The softest joint direction: the eigenvector of λ_min (unit, in joint order).
+    pub softest_direction: [f64; 6],
+}
+
+impl StanceStiffness {
+    /// The largest full-torque error (`stall / critical stiffness`) at which a servo of stall
+    /// torque `stall_torque_n_m` still holds the pose; infinite if gravity stabilises it.
+    pub fn critical_full_torque_error_rad(&self, stall_torque_n_m: f64) -> f64 {
+        if self.critical_stiffness_n_m_per_rad <= 0.0 {
+            f64::INFINITY
+        } else {
+            stall_torque_n_m / self.critical_stiffness_n_m_per_rad
+        }
+    }
+}
+
+impl Robot {
+    /// The stiffness the standing leg's servos need to hold `joints` on the `side` foot alone
+    /// ([`StanceStiffness`]); the hip's orientation does not matter, only the leg's angles.
+    pub fn stance_stiffness(&self, side: Side, joints: &[LegJoints; 2]) -> StanceStiffness {
+        let k = usize::from(side == Side::Left);
+        let leg = self.leg(side);
+        let total_kg: f64 = self.description().mass.links.iter().map(|l| l.mass_kg).sum();
+        // The hip upright at the nominal pose; the foot then stays where it is.
+        let world_from_foot = leg.hip_from_foot(&joints[k]);
+        let height = |q: &LegJoints| {
+            let mut both = *joints;
+            both[k] = *q;
+            let world_from_hip = world_from_foot * leg.hip_from_foot(q).inverse();
+            let com = self.centre_of_mass_in_hip(&both[0], &both[1]);
+            (world_from_hip * Point3::from(com)).z
+        };
+        let h = 1e-4;
+        let v = |di: usize, si: f64, dj: usize, sj: f64| {
+            let mut q = joints[k];
+            q[di] += si * h;
+            q[dj] += sj * h;
+            height(&q)
+        };
+        let m = nalgebra::Matrix6::from_fn(|i, j| {
+            let d2 =
+                (v(i, 1.0, j, 1.0) - v(i, 1.0, j, -1.0) - v(i, -1.0, j, 1.0) + v(i, -1.0, j, -1.0)) / (4.0 * h * h);
+            total_kg * GRAVITY_M_S2 * d2
+        });
+        let m = (m + m.transpose()) * 0.5;
+        let hess: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
+        let eigen = m.symmetric_eigen();
+        let (imin, lmin) = eigen
+            .eigenvalues
+            .iter()
+            .copied()
+            .enumerate()
+            .fold((0, f64::INFINITY), |acc, (i, l)| if l < acc.1 { (i, l) } else { acc });
+        let dir = eigen.eigenvectors.column(imin);
+        StanceStiffness {
+            side,
+            gravity_hessian_n_m_per_rad: hess,
+            critical_stiffness_n_m_per_rad: -lmin,
+            softest_direction: std::array::from_fn(|i| dir[i]),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -147,6 +227,28 @@ mod tests {
         assert!((t[0][0].abs() - expected).abs() < 0.05 * expected, "{} vs {expected}", t[0][0]);
         // The swinging left leg hangs straight below its axes: nothing to hold about pitch.
         assert!(t[1][2].abs() < 1e-3, "{t:?}");
+    }
+
+    #[test]
+    fn an_inverted_pendulum_needs_m_g_h_of_stiffness() {
+        // The whole robot's weight over the right foot, the leg straight: leaning the ankle by δ
+        // lowers the centre of mass by ½ h δ², so the ankle alone needs M g h (h the centre of
+        // mass's height above the ankle's pitch axis); the chain of six needs more.
+        let robot = Robot::kokone();
+        let q = [robot.leg(Side::Right).neutral(), robot.leg(Side::Left).neutral()];
+        let s = robot.stance_stiffness(Side::Right, &q);
+        let leg = robot.leg(Side::Right);
+        let ankle_z =
+            robot.standing_world_from_hip() * Point3::from(leg.frames(&q[0]).hip_from_links[3].translation.vector);
+        let com_z = robot.standing_world_from_hip() * Point3::from(robot.centre_of_mass_in_hip(&q[0], &q[1]));
+        let total: f64 = robot.description().mass.links.iter().map(|l| l.mass_kg).sum();
+        let m_g_h = total * GRAVITY_M_S2 * (com_z.z - ankle_z.z);
+        // The ankle-pitch diagonal term is −M g h (the ankle pitch is joint 5).
+        assert!((s.gravity_hessian_n_m_per_rad[4][4] + m_g_h).abs() < 0.02 * m_g_h, "{:?} vs {m_g_h}", s);
+        assert!(s.critical_stiffness_n_m_per_rad >= m_g_h * 0.999, "{s:?}");
+        let stall = robot.description().servo_model.stall_torque_n_m.expect("the built-in servo has a stall torque");
+        let c = s.critical_full_torque_error_rad(stall);
+        assert!(c.is_finite() && c > 0.0);
     }
 }
 

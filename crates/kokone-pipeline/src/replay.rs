@@ -108,6 +108,10 @@ pub struct Scheduled<'a> {
 #[derive(Debug, Clone)]
 pub struct Schedule<'a> {
     chosen: Vec<&'a Frame>,
+    /// How many of the chosen frames lead with no move time: a session's start frame, which
+    /// puts the board's servos at the standing pose. It is sent on the first pass only: a later
+    /// pass goes on from the previous one's last pose, as the recording did from its start.
+    leading: usize,
     options: ReplayOptions,
     pass_s: f64,
 }
@@ -122,12 +126,21 @@ impl<'a> Schedule<'a> {
             (Some(first), Some(last)) => (last.time_s - first.time_s) + f64::from(last.command.time_ms) / 1000.0,
             _ => 0.0,
         };
-        Schedule { chosen, options: *options, pass_s }
+        let leading = chosen.iter().take_while(|f| f.command.time_ms == 0).count().min(chosen.len().saturating_sub(1));
+        Schedule { chosen, leading, options: *options, pass_s }
+    }
+
+    /// The frames of pass `pass`.
+    fn pass(&self, pass: u32) -> &[&'a Frame] {
+        if pass == 0 { &self.chosen } else { &self.chosen[self.leading..] }
     }
 
     /// Frames in all.
     pub fn len(&self) -> u64 {
-        self.chosen.len() as u64 * u64::from(self.options.loops)
+        match self.options.loops {
+            0 => 0,
+            n => self.chosen.len() as u64 + u64::from(n - 1) * (self.chosen.len() - self.leading) as u64,
+        }
     }
 
     /// Whether no frame is chosen.
@@ -139,7 +152,7 @@ impl<'a> Schedule<'a> {
     pub fn iter(&self) -> impl Iterator<Item = Scheduled<'a>> + '_ {
         let t0 = self.chosen.first().map_or(0.0, |f| f.time_s);
         (0..self.options.loops).flat_map(move |pass| {
-            self.chosen.iter().map(move |f| Scheduled {
+            self.pass(pass).iter().map(move |f| Scheduled {
                 pass,
                 due_s: (f64::from(pass) * self.pass_s + (f.time_s - t0)) / self.options.rate,
                 frame: f,
@@ -160,11 +173,11 @@ impl<'a> Schedule<'a> {
 
     /// Runs every frame, in the order it would be sent, through the guard of the current
     /// calibration (ranges, limits and speeds): a replay sends nothing unless all pass. Two
-    /// passes cover every transition of any number of loops (each pass repeats the first).
+    /// passes cover every transition of any number of loops (each later pass repeats the second).
     pub fn check(&self, calibration: &Calibration) -> Result<(), PipelineError> {
         let mut guard = MotionGuard::new(calibration);
         let passes = self.options.loops.min(2);
-        for f in (0..passes).flat_map(|_| self.chosen.iter()) {
+        for f in (0..passes).flat_map(|pass| self.pass(pass).iter()) {
             guard.check(f.command.ascii.as_bytes()).map_err(|e| PipelineError::UnsafeFrame {
                 pose_index: f.pose_index,
                 problem: e.to_string().trim_end_matches("; nothing was sent").to_string(),

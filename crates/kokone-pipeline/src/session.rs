@@ -181,6 +181,22 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         replay::replay(schedule, transport, &mut self.recorder, self.config.base_time_ns, control)
     }
 
+    /// The session's start frame, encoded before its first pose's: every servo at the neutral
+    /// stance, with no move time. An SSC-32 ignores a move time until a servo has had a pulse
+    /// (its manual: the first positioning command should be a plain `#<ch>P<pw>`, since the
+    /// board cannot know where the servo is at power-up), so without it the plan's first move
+    /// would go at the servos' full speed. The robot is taken to rest in the stance (as `kokone
+    /// stand` puts it); the first pose then takes its own time from there. Recorded on
+    /// `/ssc32/command` with the first pose's index and `time_ms` 0; sent only with the first
+    /// pose's frame, so a first pose that fails sends nothing.
+    fn start_frame(&mut self, first: &PlannedPose, t: u64) -> Result<(PlannedPose, EncodedFrame), PipelineError> {
+        let right_foot = first.world_from_right_foot;
+        let stand = kokone_gait::standing_pose(self.robot, first.index, "start/stand", &right_foot);
+        let joints = stand.stability.joints_rad;
+        let encoded = self.encode(&stand, &joints, t)?;
+        Ok((stand, encoded))
+    }
+
     /// One pose: plan, solve, present, encode, send, wait.
     fn pose(
         &mut self,
@@ -199,7 +215,11 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         self.recorder.write(t, &joint_states)?;
         self.recorder.write(t, &tf)?;
         self.recorder.write(t, &scene)?;
+        let start = if self.previous.is_empty() { Some(self.start_frame(pose, t)?) } else { None };
         let encoded = self.encode(pose, &joints, t)?;
+        if let Some((stand, frame)) = start {
+            self.send(&stand, &frame, start_s, control)?;
+        }
         self.send(pose, &encoded, start_s, control)
     }
 
@@ -412,8 +432,13 @@ pub fn dry_run(
     let (out, _) = session.finish()?;
     let rec = kokone_log::read(out.get_ref())?;
     let mut frames = Vec::new();
+    let mut commands = rec.on(Topic::Ssc32Command);
+    // The start frame (see `Session::start_frame`), then one per pose.
+    if let Some(m) = commands.next() {
+        frames.push((0.0, m.decode::<Ssc32Command>()?));
+    }
     let mut start_s = 0.0;
-    for (m, pose) in rec.on(Topic::Ssc32Command).zip(plan) {
+    for (m, pose) in commands.zip(plan) {
         frames.push((start_s, m.decode::<Ssc32Command>()?));
         start_s += pose.duration_s;
     }

@@ -38,7 +38,7 @@ fn replay_over_a_pty_sends_exactly_the_recorded_commands_in_order() {
     let frames = replay::frames(&rec).unwrap();
     let scheduled = Schedule::new(&frames, &ReplayOptions { rate: 20.0, ..ReplayOptions::default() });
     scheduled.check(&calibration).unwrap();
-    assert_eq!(scheduled.len(), 17);
+    assert_eq!(scheduled.len(), 18, "the start frame and 17 poses");
     let emulator = PtyEmulator::start().unwrap();
     let mut t =
         Transport::new(SerialPort::open(emulator.path(), FlowControl::None).unwrap(), MotionGuard::new(&calibration));
@@ -54,10 +54,10 @@ fn replay_over_a_pty_sends_exactly_the_recorded_commands_in_order() {
     }
     assert_eq!(emulator.board().received_bytes(), want, "the emulator's log equals /ssc32/command, in order");
     assert!(emulator.board().errors().is_empty());
-    assert_eq!(jitter.frames, 17);
+    assert_eq!(jitter.frames, 18);
     let out = kokone_log::read(&recorder.finish().unwrap().into_inner()).unwrap();
-    assert_eq!(out.on(Topic::ReplayFrame).count(), 17);
-    assert_eq!(out.on(Topic::Ssc32Command).count(), 17);
+    assert_eq!(out.on(Topic::ReplayFrame).count(), 18);
+    assert_eq!(out.on(Topic::Ssc32Command).count(), 18);
 }
 
 #[test]
@@ -67,20 +67,23 @@ fn rate_loop_start_and_end_shape_the_schedule() {
         Schedule::new(&frames, o).iter().map(|s| (s.pass, s.due_s, s.frame.pose_index)).collect()
     };
     let all = schedule(&ReplayOptions::default());
-    assert_eq!(all.len(), 17);
-    assert!((all[1].1 - 0.8).abs() < 1e-9);
+    // The start frame and the first pose's frame go at 0 s, one pose every 0.8 s after.
+    assert_eq!(all.len(), 18);
+    assert_eq!((all[0].1, all[0].2, all[1].1, all[1].2), (0.0, 0, 0.0, 0));
+    assert!((all[2].1 - 0.8).abs() < 1e-9);
     let fast = schedule(&ReplayOptions { rate: 2.0, loops: 2, ..ReplayOptions::default() });
-    assert_eq!(fast.len(), 34);
-    assert!((fast[1].1 - 0.4).abs() < 1e-9);
+    assert_eq!(fast.len(), 35, "the start frame on the first pass only");
+    assert!((fast[2].1 - 0.4).abs() < 1e-9);
     // The second pass starts after the first one's last move (16 × 0.8 s + 0.8 s), halved.
-    assert!((fast[17].1 - 6.8).abs() < 1e-9, "{}", fast[17].1);
+    assert!((fast[18].1 - 6.8).abs() < 1e-9, "{}", fast[18].1);
+    assert_eq!((fast[18].0, fast[18].2), (1, 0), "the second pass begins with pose 0's move");
     let window = schedule(&ReplayOptions { start_s: 1.6, end_s: 4.0, ..ReplayOptions::default() });
     assert_eq!(window.iter().map(|f| f.2).collect::<Vec<_>>(), [2, 3, 4, 5]);
     assert_eq!(window[0].1, 0.0, "the window starts at once");
     // A million loops take no memory: the schedule is computed as it is taken.
     let many = Schedule::new(&frames, &ReplayOptions { loops: 1_000_000, ..ReplayOptions::default() });
-    assert_eq!(many.len(), 17_000_000);
-    assert_eq!(many.iter().nth(16_999_999).map(|s| s.pass), Some(999_999));
+    assert_eq!(many.len(), 17_000_001);
+    assert_eq!(many.iter().nth(17_000_000).map(|s| s.pass), Some(999_999));
 }
 
 #[test]
@@ -96,7 +99,7 @@ fn frames_outside_the_current_limits_and_foreign_setups_are_refused() {
     match Schedule::new(&frames, &ReplayOptions::default()).check(&narrow) {
         Err(PipelineError::UnsafeFrame { pose_index: 0, problem }) => {
             assert!(
-                problem.contains("right_knee_pitch (channel 3) would get 1481 µs, outside its limits [1000, 1400]"),
+                problem.contains("right_knee_pitch (channel 3) would get 2000 µs, outside its limits [1000, 1400]"),
                 "{problem}"
             )
         }

@@ -179,17 +179,17 @@ fn a_vanishing_port_stops_the_session_and_keeps_the_recording() {
     let (_, _, plan) = setup();
     let mut port = MockPort::new();
     port.answer(&[b'.'; 64]);
-    port.vanish_after_writes(6); // three poses: a frame and a Q each
+    port.vanish_after_writes(6); // the start frame and two poses: a frame and a Q each
     let mut t = Transport::new(port, guard());
     let (bytes, result) = record(&plan, &SessionConfig::default(), Some(&mut t));
     match result {
-        Err(PipelineError::Ssc32 { pose: 3, error: Ssc32Error::PortVanished { .. } }) => {}
+        Err(PipelineError::Ssc32 { pose: 2, error: Ssc32Error::PortVanished { .. } }) => {}
         other => panic!("{other:?}"),
     }
     let rec = kokone_log::read(&bytes).unwrap();
     assert!(rec.complete, "the recording is closed properly");
     assert_eq!(rec.on(Topic::Ssc32Tx).count(), 6);
-    assert_eq!(rec.on(Topic::PlanTargets).count(), 4, "poses 0–3 were planned");
+    assert_eq!(rec.on(Topic::PlanTargets).count(), 3, "poses 0–2 were planned");
     let last_log = rec.on(Topic::Log).last().unwrap().json().unwrap();
     assert_eq!(last_log["level"], 4);
     assert!(last_log["message"].as_str().unwrap().contains("vanished"));

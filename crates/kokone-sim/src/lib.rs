@@ -133,6 +133,10 @@ const TORSO: Group = Group::GROUP_4;
 struct SimJoint {
     name: String,
     body: RigidBodyHandle,
+    /// The body the joint hangs from (the hip or the previous link).
+    parent: RigidBodyHandle,
+    /// The joint's axis in the body's frame.
+    axis_in_body: Vector3<f64>,
     joint: MultibodyJointHandle,
     neutral_rad: f64,
 }
@@ -265,12 +269,10 @@ impl Sim {
                         UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -std::f64::consts::FRAC_PI_2),
                     );
                 let world_from_parent = iso(bodies[parent].position());
+                let link_from_joint = world_from_link.inverse() * world_from_joint;
                 let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
                     .local_frame1(pose(&(world_from_parent.inverse() * world_from_joint)))
-                    .local_frame2(pose(&(world_from_link.inverse() * world_from_joint)))
-                    .motor_model(JointAxis::AngX, MotorModel::ForceBased)
-                    .motor_position(JointAxis::AngX, 0.0, options.servo.stiffness_n_m_per_rad(), 0.0)
-                    .motor_max_force(JointAxis::AngX, options.servo.stall_torque_n_m)
+                    .local_frame2(pose(&link_from_joint))
                     .contacts_enabled(false)
                     .build();
                 let handle = multibody_joints
@@ -279,6 +281,8 @@ impl Sim {
                 joints.push(SimJoint {
                     name: leg.joints[i].name.clone(),
                     body,
+                    parent,
+                    axis_in_body: link_from_joint.rotation * Vector3::x(),
                     joint: handle,
                     neutral_rad: neutral[k][i],
                 });
@@ -400,19 +404,19 @@ impl Sim {
             let available = servo.available_torque_n_m(error, speed);
             let wanted = if drive { kp * error } else { 0.0 } - servo.damping_n_m_s_per_rad * speed;
             self.torque_n_m[i] = wanted.clamp(-available, available);
-            if let Some((mb, link_id)) = self.multibody_joints.get_mut(self.joints[i].joint)
-                && let Some(link) = mb.link_mut(link_id)
-            {
-                let joint = &mut link.joint.data;
-                joint.set_motor(
-                    JointAxis::AngX,
-                    if drive { target } else { angle },
-                    0.0,
-                    kp,
-                    servo.damping_n_m_s_per_rad,
-                );
-                joint.set_motor_max_force(JointAxis::AngX, available);
-            }
+        }
+        // The servos' torques, explicit: on each link about its joint's axis, and the reaction
+        // on the body it hangs from. The same formulation as the MuJoCo cross-check's actuators
+        // (tools/check_sim_mujoco.py); in the deadband only the damping acts.
+        self.bodies[self.hip].reset_torques(true);
+        for j in &self.joints {
+            self.bodies[j.body].reset_torques(true);
+        }
+        for (i, j) in self.joints.iter().enumerate() {
+            let axis = iso(self.bodies[j.body].position()).rotation * j.axis_in_body * self.torque_n_m[i];
+            let torque = Vector::new(axis.x, axis.y, axis.z);
+            self.bodies[j.body].add_torque(torque, true);
+            self.bodies[j.parent].add_torque(-torque, true);
         }
         if self.time_s == 0.0 {
             // Rotor inertia (armature) once the multibody has its degrees of freedom.

@@ -69,7 +69,8 @@ pub struct EncodedFrame {
 }
 
 impl EncodedFrame {
-    /// The frame as a parsed command (what the bytes say).
+    /// The frame as a parsed command (what the bytes say); a move time of 0 sends no `T` (a
+    /// plain positioning command).
     pub fn command(&self) -> Command {
         Command::Move {
             servos: self
@@ -81,7 +82,7 @@ impl EncodedFrame {
                     speed_us_per_s: s.speed_us_per_s,
                 })
                 .collect(),
-            time_ms: Some(self.time_ms),
+            time_ms: (self.time_ms > 0).then_some(self.time_ms),
         }
     }
 }

@@ -180,8 +180,26 @@ fn print_summary(
     } else {
         String::new()
     };
+    let stiffness = match kokone_gait::stance_limit(robot, plan) {
+        Some(l) => {
+            let servo = &robot.description().servo_model;
+            let have = servo
+                .full_torque_error_rad
+                .map_or(String::new(), |e| format!("; the servo gives it at {:.2}°", e.to_degrees()));
+            match l.critical_full_torque_error_rad {
+                Some(c) => format!(
+                    "on one foot: the servos must give full torque within {:.2}° of error (pose {}: {:.2} N·m/rad){have}\n",
+                    c.to_degrees(),
+                    l.pose,
+                    l.critical_stiffness_n_m_per_rad
+                ),
+                None => String::new(),
+            }
+        }
+        None => String::new(),
+    };
     io::print(&format!(
-        "recorded {}\n{}{clearance}messages: {total} on {} of the {declared} channels declared\n",
+        "recorded {}\n{}{clearance}{stiffness}messages: {total} on {} of the {declared} channels declared\n",
         out.display(),
         summary.text(plan),
         counts.len(),
