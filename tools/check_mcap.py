@@ -78,7 +78,7 @@ def main() -> int:
         "/plan/params": 1,
         "/plan/targets": n,
         "/ik/solution": 2 * n,
-        "/ssc32/command": n,
+        "/ssc32/command": n + 1,  # the start frame (the neutral stance, no move time), then one per pose
         "/tf": n,
         "/scene": n,
         "/joint_states": n,

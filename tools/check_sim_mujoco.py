@@ -6,12 +6,11 @@ Kokone's simulator uses them) is built in MuJoCo with a free base, a floor, the 
 capsules and torso box of kokone-sim, and the same servo model (stall torque on the motor's
 torque-speed line, proportional band, deadband, damping, rotor inertia as armature); each servo
 follows the commanded angle the recording's /sim/state holds (the SSC-32 board model's pulse at
-that instant, through the calibration). MuJoCo steps at 1 ms. Its verdict (fell: the hip tilted
-beyond 45 degrees or the torso or a shin touched the floor) must equal Kokone's, and the largest
-tilts must agree within the tolerance, over the whole run or, where they differ, after the first
-second: the first frame of a session reaches a board that has had no pulse yet, which moves the
-servos at once (the SSC-32 does the same), and the two engines disagree on that jolt (reported
-with both figures).
+that instant, through the calibration). MuJoCo steps at 1 ms; the contacts of the floor and the
+soles are stiff (solref 5 ms, damping ratio 1: ~32 Hz, near rapier's 60 Hz floor contact; MuJoCo's
+default 20 ms lets the loaded sole sink a few millimetres and rock). Its verdict (fell: the hip
+tilted beyond 45 degrees or the torso or a shin touched the floor) must equal Kokone's, and the
+largest tilts over the whole run must agree within the tolerance.
 
 Usage: check_sim_mujoco.py [--tolerance-deg 2] RECORDING.mcap...
 Prints one line per recording; exits 1 if any disagrees.
@@ -28,7 +27,7 @@ import numpy as np
 from mcap.reader import make_reader
 
 FLOOR, SOLE, SHIN, TORSO = 1, 2, 4, 8
-START_S = 1.0
+CONTACT_SOLREF = [0.005, 1.0]
 
 
 def read(path):
@@ -66,7 +65,7 @@ def build(urdf, description, options, names):
             body.inertia = [i * scale for i in body.inertia]
     spec.worldbody.add_geom(
         type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.1], friction=[friction, 0.005, 0.0001],
-        contype=FLOOR, conaffinity=0,
+        contype=FLOOR, conaffinity=0, solref=CONTACT_SOLREF,
     )
     hip = spec.body("hip")
     hip.add_freejoint()
@@ -79,6 +78,7 @@ def build(urdf, description, options, names):
         spec.body(f"{side}_foot").add_geom(
             type=mujoco.mjtGeom.mjGEOM_BOX, size=sole_half, pos=[centre[0], centre[1], -sole_half[2]],
             friction=[friction, 0.005, 0.0001], contype=SOLE, conaffinity=FLOOR | SOLE, mass=0, density=0,
+            solref=CONTACT_SOLREF,
         )
         a = description["legs"][side]["dh"][3]["a_m"]
         spec.body(f"{side}_leg_link4").add_geom(
@@ -133,7 +133,6 @@ def simulate(path, tolerance_deg):
     floor = [g for g in range(model.ngeom) if model.geom_contype[g] == FLOOR][0]
     body_geoms = {g for g in range(model.ngeom) if model.geom_contype[g] in (SHIN, TORSO)}
     max_tilt, fell_at = 0.0, None
-    max_tilt_later = 0.0
     start = time.perf_counter()
     steps = int(round(verdict["duration_s"] / model.opt.timestep))
     for n in range(steps):
@@ -157,8 +156,6 @@ def simulate(path, tolerance_deg):
             x, y = data.qpos[4], data.qpos[5]
             tilt = math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y))))
             max_tilt = max(max_tilt, tilt)
-            if t >= START_S:
-                max_tilt_later = max(max_tilt_later, tilt)
             touching = any(
                 {c.geom1, c.geom2} & body_geoms and floor in (c.geom1, c.geom2) for c in data.contact[: data.ncon]
             )
@@ -169,19 +166,13 @@ def simulate(path, tolerance_deg):
     kokone_tilt = math.degrees(verdict["max_tilt_rad"])
     mujoco_tilt = math.degrees(max_tilt)
     same = fell == verdict["fell"]
-    kokone_later = math.degrees(max((s["tilt_rad"] for s in states if s["time_s"] >= START_S), default=0.0))
-    mujoco_later = math.degrees(max_tilt_later)
     # After a fall both tilts saturate near 90 degrees; the tolerance is for runs that stand.
-    whole = abs(kokone_tilt - mujoco_tilt) <= tolerance_deg
-    later = abs(kokone_later - mujoco_later) <= tolerance_deg
-    close = fell or whole or later
+    close = fell or abs(kokone_tilt - mujoco_tilt) <= tolerance_deg
     line = (
         f"{path}: Kokone {'fell at %.2f s' % verdict['fell_at_s'] if verdict['fell'] else 'stood'}, "
         f"largest tilt {kokone_tilt:.1f}°; MuJoCo {'fell at %.2f s' % fell_at if fell else 'stood'}, "
         f"largest tilt {mujoco_tilt:.1f}° ({verdict['duration_s'] / wall:.0f}× real time)"
     )
-    if not fell and not whole:
-        line += f"; after the first {START_S:.0f} s: Kokone {kokone_later:.1f}°, MuJoCo {mujoco_later:.1f}°"
     return same and close, line
 
 

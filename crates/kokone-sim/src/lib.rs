@@ -419,7 +419,7 @@ impl Sim {
             self.bodies[j.parent].add_torque(-torque, true);
         }
         if self.time_s == 0.0 {
-            // Rotor inertia (armature) once the multibody has its degrees of freedom.
+            // Rotor inertia and damping once the multibody has its degrees of freedom.
             self.set_armature();
         }
         self.pipeline.step(
@@ -440,10 +440,15 @@ impl Sim {
         self.time_s += self.options.dt_s;
     }
 
+    /// Rotor inertia (armature) on each servo's degree of freedom, and no damping but the
+    /// servo's own: rapier gives every free angular degree of freedom of a multibody a default
+    /// damping of 0.1 N·m·s/rad — three times the servo's on each joint, and on the free base's
+    /// rotation a drag that would hold back the whole robot's rocking.
     fn set_armature(&mut self) {
         let armature = self.options.servo.rotor_inertia_kg_m2;
         for joint in &self.joints {
             if let Some((mb, link_id)) = self.multibody_joints.get_mut(joint.joint) {
+                mb.damping_mut().fill(0.0);
                 let Some(link) = mb.link(link_id) else { continue };
                 let (start, n) = (link.assembly_id(), link.joint().ndofs());
                 let dofs = mb.armature_mut();
