@@ -93,8 +93,8 @@ fn a_dry_run_opens_no_port_and_writes_nothing() {
         let stdout = ok(&args);
         assert!(stdout.contains("nothing was sent"), "{args:?}: {stdout}");
         assert!(
-            stdout.lines().filter(|l| l.contains("#0P")).count() == 26,
-            "{args:?}: 26 frames (the start frame and 25 poses)\n{stdout}"
+            stdout.lines().filter(|l| l.contains("#0P")).count() == 201,
+            "{args:?}: 201 frames (the start frame and 8 eased moves for each of 25 poses)\n{stdout}"
         );
         assert_eq!(listing(&dir), before, "{args:?} wrote nothing");
     }

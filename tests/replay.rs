@@ -22,14 +22,14 @@ fn replay_to_the_emulator_records_what_was_sent_and_the_jitter() {
     let dir = scratch("emulator");
     let out = dir.join("r.mcap");
     let stdout = ok(&["replay", &golden("walk-analytic.mcap"), "--out", out.to_str().unwrap()]);
-    assert!(stdout.contains("replayed 26 frames"), "the start frame and 25 poses: {stdout}");
+    assert!(stdout.contains("replayed 201 frames"), "the start frame and 8 eased moves per pose: {stdout}");
     let v: Value = serde_json::from_str(&ok(&["inspect", "--json", out.to_str().unwrap()])).unwrap();
     let count = |t: &str| {
         v["channels"].as_array().unwrap().iter().find(|c| c["topic"] == t).unwrap()["messages"].as_u64().unwrap()
     };
-    assert_eq!(count("/replay/frame"), 26);
-    assert_eq!(count("/ssc32/command"), 26);
-    assert_eq!(count("/ssc32/tx"), 26);
+    assert_eq!(count("/replay/frame"), 201);
+    assert_eq!(count("/ssc32/command"), 201);
+    assert_eq!(count("/ssc32/tx"), 201);
     // Twice, twice as fast, a window only.
     let stdout = ok(&[
         "replay",
@@ -45,14 +45,15 @@ fn replay_to_the_emulator_records_what_was_sent_and_the_jitter() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(stdout.contains("replayed 8 frames"), "{stdout}");
+    // The frames sent from 1.6 s to 4 s (0.1 s apart: eight per pose), twice.
+    assert!(stdout.contains("replayed 50 frames"), "{stdout}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn dry_run_prints_the_frames_and_sends_nothing() {
     let stdout = ok(&["replay", &golden("walk-analytic.mcap"), "--dry-run", "--port", "/dev/kokone-never-opened"]);
-    assert_eq!(stdout.lines().filter(|l| l.contains("#0P")).count(), 26, "the start frame and 25 poses");
+    assert_eq!(stdout.lines().filter(|l| l.contains("#0P")).count(), 201, "the start frame and 8 eased moves per pose");
     assert!(stdout.contains("nothing was sent"));
 }
 
@@ -115,7 +116,7 @@ fn refusals_foreign_calibration_unsafe_frames_truncated_files_missing_ports() {
     assert!(stderr.contains("is truncated") && stderr.contains("last complete message"), "{stderr}");
     let stdout = String::from_utf8_lossy(&o.stdout);
     let n: usize = stdout.split_whitespace().nth(1).unwrap().parse().unwrap();
-    assert!(n > 0 && n < 25, "{stdout}");
+    assert!(n > 0 && n < 201, "{stdout}");
     refused(&["replay", &walk, "--port", "/dev/kokone-no-such-port", "--out", out], "does not exist");
     refused(&["replay", "/nonexistent.mcap"], "cannot read /nonexistent.mcap");
     refused(&["replay", &walk, "--rate", "0"], "--rate 0 must be a positive number");

@@ -36,7 +36,7 @@ fn walk_records_every_stage() {
         ("/plan/params", 1),
         ("/plan/targets", 25),
         ("/ik/solution", 50),
-        ("/ssc32/command", 26), // the start frame and one per pose
+        ("/ssc32/command", 201), // the start frame and 8 eased moves per pose
         ("/tf", 25),
         ("/scene", 25),
         ("/joint_states", 25),
@@ -72,7 +72,7 @@ fn the_thesis_examples_run_end_to_end() {
         assert!(out.status.success(), "{name}: {}", String::from_utf8_lossy(&out.stderr));
         let v = inspect(&out_path);
         assert_eq!(count(&v, "/plan/targets"), 3);
-        assert_eq!(count(&v, "/ssc32/command"), 4, "the start frame and one per pose");
+        assert_eq!(count(&v, "/ssc32/command"), 25, "the start frame and 8 eased moves per pose");
     }
     std::fs::remove_dir_all(&dir).ok();
 }

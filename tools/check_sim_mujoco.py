@@ -173,7 +173,14 @@ def simulate(path, tolerance_deg):
         f"largest tilt {kokone_tilt:.1f}°; MuJoCo {'fell at %.2f s' % fell_at if fell else 'stood'}, "
         f"largest tilt {mujoco_tilt:.1f}° ({verdict['duration_s'] / wall:.0f}× real time)"
     )
-    return same and close, line
+    result = {
+        "kokone_fell_at_s": verdict["fell_at_s"] if verdict["fell"] else None,
+        "kokone_max_tilt_deg": kokone_tilt,
+        "mujoco_fell_at_s": fell_at,
+        "mujoco_max_tilt_deg": mujoco_tilt,
+        "mujoco_real_time_factor": verdict["duration_s"] / wall,
+    }
+    return same and close, line, result
 
 
 def main():
@@ -183,7 +190,7 @@ def main():
     args = parser.parse_args()
     failed = 0
     for path in args.recordings:
-        ok, line = simulate(path, args.tolerance_deg)
+        ok, line, _ = simulate(path, args.tolerance_deg)
         print(("agree: " if ok else "DISAGREE: ") + line)
         failed += not ok
     sys.exit(1 if failed else 0)

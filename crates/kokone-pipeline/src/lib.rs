@@ -75,6 +75,20 @@ pub struct SessionConfig {
     /// (`kokone_model::statics`, the description's servo compliance), so that it settles at the
     /// planned angle; needs `servo_model.full_torque_error_rad` and `stall_torque_n_m`.
     pub droop_compensation: bool,
+    /// Board moves per pose ([`ease`]); 1: one linear move per pose (the thesis' way).
+    pub ease_steps: u32,
+}
+
+/// The fraction of a move done after step `k` of `steps` along the cosine profile
+/// `(1 − cos πs) / 2`: the joints follow the straight line of a single board move, but start and
+/// stop with zero speed instead of jumping to a constant one. Each step is a linear board move,
+/// so the speed is piecewise constant around the cosine's; the largest is π/2 × the single
+/// move's in the limit (`1.53×` at 8 steps).
+pub fn ease(k: u32, steps: u32) -> f64 {
+    if steps <= 1 || k >= steps {
+        return if k == 0 { 0.0 } else { 1.0 };
+    }
+    (1.0 - (std::f64::consts::PI * f64::from(k) / f64::from(steps)).cos()) / 2.0
 }
 
 impl Default for SessionConfig {
@@ -86,6 +100,7 @@ impl Default for SessionConfig {
             base_time_ns: 0,
             flush_interval: Duration::from_millis(100),
             droop_compensation: false,
+            ease_steps: 1,
         }
     }
 }

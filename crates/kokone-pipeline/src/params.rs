@@ -66,6 +66,14 @@ pub struct PlanParams {
     /// load (`kokone_model::statics`); absent in recordings from before it existed: not.
     #[serde(default)]
     pub droop_compensation: bool,
+    /// Board moves per pose: each move between poses is sent as this many moves along a cosine
+    /// profile ([`crate::ease`]); absent in recordings from before it existed: 1.
+    #[serde(default = "one")]
+    pub ease_steps: u32,
+}
+
+fn one() -> u32 {
+    1
 }
 
 impl Message for PlanParams {
@@ -130,6 +138,7 @@ impl PlanParams {
             port,
             send_unconverged,
             droop_compensation: false,
+            ease_steps: 1,
         }
     }
 }

@@ -108,9 +108,10 @@ pub struct Scheduled<'a> {
 #[derive(Debug, Clone)]
 pub struct Schedule<'a> {
     chosen: Vec<&'a Frame>,
-    /// How many of the chosen frames lead with no move time: a session's start frame, which
-    /// puts the board's servos at the standing pose. It is sent on the first pass only: a later
-    /// pass goes on from the previous one's last pose, as the recording did from its start.
+    /// How many chosen frames lead up to the recording's first pose: a session's start frame
+    /// (no move time: the servos at the standing pose) and the first pose's eased moves from
+    /// the stance but the last. They are sent on the first pass only: a later pass goes from the
+    /// previous one's last pose to the first pose in that last move.
     leading: usize,
     options: ReplayOptions,
     pass_s: f64,
@@ -126,7 +127,13 @@ impl<'a> Schedule<'a> {
             (Some(first), Some(last)) => (last.time_s - first.time_s) + f64::from(last.command.time_ms) / 1000.0,
             _ => 0.0,
         };
-        let leading = chosen.iter().take_while(|f| f.command.time_ms == 0).count().min(chosen.len().saturating_sub(1));
+        let leading = match chosen.first() {
+            Some(start) if start.command.time_ms == 0 && chosen.len() > 1 => {
+                let first_pose = chosen[1].pose_index;
+                chosen[1..].iter().take_while(|f| f.pose_index == first_pose).count()
+            }
+            _ => 0,
+        };
         Schedule { chosen, leading, options: *options, pass_s }
     }
 

@@ -192,8 +192,8 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
     fn start_frame(&mut self, first: &PlannedPose, t: u64) -> Result<(PlannedPose, EncodedFrame), PipelineError> {
         let right_foot = first.world_from_right_foot;
         let stand = kokone_gait::standing_pose(self.robot, first.index, "start/stand", &right_foot);
-        let joints = stand.stability.joints_rad;
-        let encoded = self.encode(&stand, &joints, t)?;
+        let angles = self.frame_angles(&stand, &stand.stability.joints_rad);
+        let encoded = self.encode_frame(stand.index, &angles, 0.0, t)?;
         Ok((stand, encoded))
     }
 
@@ -216,11 +216,32 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         self.recorder.write(t, &tf)?;
         self.recorder.write(t, &scene)?;
         let start = if self.previous.is_empty() { Some(self.start_frame(pose, t)?) } else { None };
-        let encoded = self.encode(pose, &joints, t)?;
-        if let Some((stand, frame)) = start {
-            self.send(&stand, &frame, start_s, control)?;
+        let steps = self.config.ease_steps.max(1);
+        let step_s = pose.duration_s / f64::from(steps);
+        let target = self.frame_angles(pose, &joints);
+        let from = self.previous.clone();
+        let mut frames = Vec::with_capacity(steps as usize);
+        for k in 1..=steps {
+            let u = crate::ease(k, steps);
+            let angles: Vec<(&str, f64)> = target
+                .iter()
+                .map(|&(name, b)| {
+                    let a = from.iter().find(|(n, _)| n == name).map_or(b, |(_, a)| *a);
+                    (name, a + u * (b - a))
+                })
+                .collect();
+            let at = self.ns(start_s + f64::from(k - 1) * step_s);
+            frames.push(self.encode_frame(pose.index, &angles, step_s, at)?);
         }
-        self.send(pose, &encoded, start_s, control)
+        if let Some((stand, frame)) = start {
+            self.send(stand.index, &frame, start_s, Some(start_s), control)?;
+        }
+        for (k, frame) in frames.iter().enumerate() {
+            let at_s = start_s + k as f64 * step_s;
+            let last = k + 1 == frames.len();
+            self.send(pose.index, frame, at_s, last.then_some(start_s + pose.duration_s), control)?;
+        }
+        Ok(())
     }
 
     /// Both legs' joints: recorded (`given`), closed form or GA. Records `/ik/solution` (and the
@@ -322,8 +343,12 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         }
     }
 
-    /// Every servo of the pose through the calibration, into `/ssc32/command`.
-    fn encode(&mut self, pose: &PlannedPose, joints: &[LegJoints; 2], t: u64) -> Result<EncodedFrame, PipelineError> {
+    /// Every servo's angle for the pose: the leg joints (droop-compensated when configured),
+    /// then the arms and head.
+    fn frame_angles<'p>(&self, pose: &'p PlannedPose, joints: &[LegJoints; 2]) -> Vec<(&'p str, f64)>
+    where
+        'a: 'p,
+    {
         let compensated;
         let joints = match self.droop_stiffness {
             Some(stiffness) => {
@@ -341,35 +366,51 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         for (name, a) in &pose.other_joints_rad {
             frame.push((name.as_str(), *a));
         }
+        frame
+    }
+
+    /// One board move to `angles` in `move_time_s` through the calibration, into
+    /// `/ssc32/command` at log time `t`; it becomes the previous frame.
+    fn encode_frame(
+        &mut self,
+        pose_index: u32,
+        angles: &[(&str, f64)],
+        move_time_s: f64,
+        t: u64,
+    ) -> Result<EncodedFrame, PipelineError> {
         let previous: Vec<(&str, f64)> = self.previous.iter().map(|(n, a)| (n.as_str(), *a)).collect();
-        let options = EncodeOptions { speed_policy: self.config.speed_policy, ..EncodeOptions::timed(pose.duration_s) };
-        let encoded = kokone_ssc32::encode(self.calibration, &frame, &previous, &options)
-            .map_err(|error| PipelineError::Ssc32 { pose: pose.index, error })?;
-        self.recorder.write(t, &command_message(pose.index, &encoded))?;
-        self.previous = frame.iter().map(|(n, a)| (n.to_string(), *a)).collect();
+        let options = EncodeOptions { speed_policy: self.config.speed_policy, ..EncodeOptions::timed(move_time_s) };
+        let encoded = kokone_ssc32::encode(self.calibration, angles, &previous, &options)
+            .map_err(|error| PipelineError::Ssc32 { pose: pose_index, error })?;
+        self.recorder.write(t, &command_message(pose_index, &encoded))?;
+        self.previous = angles.iter().map(|(n, a)| (n.to_string(), *a)).collect();
         Ok(encoded)
     }
 
-    /// Waits for the pose's start, sends its frame, waits out the move on the port's clock and
-    /// asks the board (`Q`) until it is done. Nothing without a transport.
+    /// Waits until `at_s`, sends the frame; with `end_s` (a pose's last frame), waits out the
+    /// move on the port's clock and asks the board (`Q`) until it is done. Nothing without a
+    /// transport.
     fn send(
         &mut self,
-        pose: &PlannedPose,
+        pose_index: u32,
         encoded: &EncodedFrame,
-        start_s: f64,
+        at_s: f64,
+        end_s: Option<f64>,
         control: &mut dyn Control,
     ) -> Result<(), PipelineError> {
         if self.transport.is_none() {
             return Ok(());
         }
-        let ssc = |error| PipelineError::Ssc32 { pose: pose.index, error };
-        self.wait_until(Duration::from_secs_f64(start_s), pose.index, control)?;
+        let ssc = |error| PipelineError::Ssc32 { pose: pose_index, error };
+        self.wait_until(Duration::from_secs_f64(at_s), pose_index, control)?;
         self.transport_mut()?.send(&encoded.bytes).map_err(ssc)?;
         self.summary.frames_sent += 1;
         self.drain()?;
-        self.wait_until(Duration::from_secs_f64(start_s + pose.duration_s), pose.index, control)?;
-        self.transport_mut()?.wait_until_idle(Duration::from_millis(20), Duration::from_secs(2)).map_err(ssc)?;
-        self.drain()?;
+        if let Some(end_s) = end_s {
+            self.wait_until(Duration::from_secs_f64(end_s), pose_index, control)?;
+            self.transport_mut()?.wait_until_idle(Duration::from_millis(20), Duration::from_secs(2)).map_err(ssc)?;
+            self.drain()?;
+        }
         Ok(())
     }
 
@@ -432,15 +473,10 @@ pub fn dry_run(
     let (out, _) = session.finish()?;
     let rec = kokone_log::read(out.get_ref())?;
     let mut frames = Vec::new();
-    let mut commands = rec.on(Topic::Ssc32Command);
-    // The start frame (see `Session::start_frame`), then one per pose.
-    if let Some(m) = commands.next() {
-        frames.push((0.0, m.decode::<Ssc32Command>()?));
-    }
-    let mut start_s = 0.0;
-    for (m, pose) in commands.zip(plan) {
-        frames.push((start_s, m.decode::<Ssc32Command>()?));
-        start_s += pose.duration_s;
+    // The start frame (see `Session::start_frame`), then each pose's, at their log times on the
+    // plan's schedule (the session's base time is 0).
+    for m in rec.on(Topic::Ssc32Command) {
+        frames.push((m.log_time_ns as f64 / 1e9, m.decode::<Ssc32Command>()?));
     }
     Ok(DryRun { frames, result })
 }

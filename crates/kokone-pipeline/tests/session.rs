@@ -214,3 +214,41 @@ fn a_cut_recording_keeps_every_message_of_its_flushed_poses() {
     let part = kokone_log::read(&bytes[..bytes.len() - 200]).unwrap();
     assert_eq!(part.messages.len(), whole.messages.len());
 }
+
+#[test]
+fn eased_moves_follow_the_single_move_line_and_start_and_stop_slowly() {
+    let (_, _, plan) = setup();
+    let mut t = Transport::new(EmulatedPort::new(), guard());
+    let config = SessionConfig { ease_steps: 8, ..SessionConfig::default() };
+    let (bytes, result) = record(&plan[..3], &config, Some(&mut t));
+    result.unwrap();
+    let rec = kokone_log::read(&bytes).unwrap();
+    let commands: Vec<(u64, Ssc32Command)> =
+        rec.on(Topic::Ssc32Command).map(|m| (m.log_time_ns, m.decode().unwrap())).collect();
+    assert_eq!(commands.len(), 1 + 3 * 8, "the start frame and eight moves per pose");
+    let angle = |c: &Ssc32Command, joint: &str| c.servos.iter().find(|s| s.joint == joint).unwrap().angle_rad;
+    // Pose 1 (the hip over the right foot): from pose 0's last frame to its own.
+    let pose1: Vec<&Ssc32Command> = commands.iter().filter(|(_, c)| c.pose_index == 1).map(|(_, c)| c).collect();
+    let before = &commands.iter().rfind(|(_, c)| c.pose_index == 0).unwrap().1;
+    for joint in ["right_hip_roll", "left_ankle_roll", "right_knee_pitch"] {
+        let (a, b) = (angle(before, joint), angle(pose1[7], joint));
+        let steps: Vec<f64> = std::iter::once(a)
+            .chain(pose1.iter().map(|c| angle(c, joint)))
+            .collect::<Vec<_>>()
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .collect();
+        let total: f64 = steps.iter().sum();
+        assert!((total - (b - a)).abs() < 1e-12, "{joint}: on the line from {a} to {b}");
+        if (b - a).abs() > 1e-3 {
+            // Slow at both ends, fastest in the middle: at most π/2 × the single move's speed.
+            let ratio: Vec<f64> = steps.iter().map(|d| d / ((b - a) / 8.0)).collect();
+            assert!(ratio[0] < 0.31 && ratio[7] < 0.31, "{joint}: {ratio:?}");
+            assert!(ratio.iter().all(|&r| r > 0.0 && r < std::f64::consts::FRAC_PI_2), "{joint}: {ratio:?}");
+        }
+    }
+    // Each move is T = 100 ms, sent 100 ms apart on the plan's schedule.
+    assert!(pose1.iter().all(|c| c.time_ms == 100));
+    let times: Vec<u64> = commands.iter().filter(|(_, c)| c.pose_index == 1).map(|(t, _)| *t).collect();
+    assert!(times.windows(2).all(|w| w[1] - w[0] == 100_000_000), "{times:?}");
+}

@@ -267,7 +267,16 @@ pub struct SendArgs {
     /// holding torque ÷ stiffness, from the description's servo compliance).
     #[arg(long)]
     pub no_droop_compensation: bool,
+    /// Send each move between poses as N board moves along a cosine profile: the joints follow
+    /// the same straight line as one move but start and stop smoothly, which keeps the robot
+    /// from rocking (see BENCHMARKS.md, the simulator); 1: one linear move per pose, the
+    /// thesis' way (default 8; replay --from: the recording's)
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=100))]
+    pub ease_steps: Option<u32>,
 }
+
+/// Board moves per pose when `--ease-steps` is not given (walk and run).
+pub const DEFAULT_EASE_STEPS: u32 = 8;
 
 /// The recording a command writes.
 #[derive(Debug, Clone, Args)]

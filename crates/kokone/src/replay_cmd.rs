@@ -218,8 +218,14 @@ fn dry_rerun(
     params: &PlanParams,
     setup: &Setup<'_>,
 ) -> anyhow::Result<ExitCode> {
-    let kokone_pipeline::DryRun { frames, result } =
-        kokone_pipeline::dry_run(robot, calibration, setup.config(0), params, plan, setup.given)?;
+    let kokone_pipeline::DryRun { frames, result } = kokone_pipeline::dry_run(
+        robot,
+        calibration,
+        SessionConfig { ease_steps: setup.ease_steps(Some(params.ease_steps)), ..setup.config(0) },
+        params,
+        plan,
+        setup.given,
+    )?;
     let line = |(t, c): &(f64, Ssc32Command)| format!("{t:10.4} s  pose {:3}  {}", c.pose_index, c.ascii.trim_end());
     io::print_lines(frames.iter().map(line))?;
     result.context("the re-run stopped; nothing was sent or written")?;

@@ -41,8 +41,14 @@ impl Setup<'_> {
             speed_policy: if self.send.stretch_time { SpeedPolicy::StretchTime } else { SpeedPolicy::Refuse },
             base_time_ns,
             droop_compensation: !self.send.no_droop_compensation,
+            ease_steps: self.ease_steps(None),
             ..SessionConfig::default()
         }
+    }
+
+    /// Board moves per pose: `--ease-steps`, else the recording's (a re-run), else the default.
+    pub fn ease_steps(&self, recorded: Option<u32>) -> u32 {
+        self.send.ease_steps.or(recorded).unwrap_or(crate::args::DEFAULT_EASE_STEPS)
     }
 }
 
@@ -85,6 +91,10 @@ pub fn session(
         _ => "none".into(),
     };
     let send_unconverged = s.send.send_unconverged;
+    let origin_ease = match &origin {
+        Origin::Recorded(recorded) => Some(recorded.ease_steps),
+        _ => None,
+    };
     let params: PlanParams = match origin {
         Origin::Walk(walk) => PlanParams::walk(walk, plan.len(), &solver, port, send_unconverged),
         Origin::Targets { file, min_margin_m } => {
@@ -93,11 +103,12 @@ pub fn session(
         // A re-run records what it re-ran with.
         Origin::Recorded(recorded) => recorded.rerun_with(&solver, port, send_unconverged),
     };
-    let params = PlanParams { droop_compensation: !s.send.no_droop_compensation, ..params };
+    let ease_steps = s.ease_steps(origin_ease);
+    let params = PlanParams { droop_compensation: !s.send.no_droop_compensation, ease_steps, ..params };
     // Offline (virtual clock) recordings start at t = 0 so that they are reproducible; real-time
     // ones carry the wall clock.
     let base_time_ns = recording_file::base_time_ns(transport.as_ref().map(|t| t.port().as_ref()));
-    let config = s.config(base_time_ns);
+    let config = SessionConfig { ease_steps: params.ease_steps, ..s.config(base_time_ns) };
     let metadata = recording_file::metadata(BTreeMap::from([
         ("robot".to_string(), robot.description().name.clone()),
         ("solver".to_string(), solver.name().to_string()),
