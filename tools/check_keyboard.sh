@@ -29,8 +29,8 @@ held = [float(m["message"].split()[3]) for m in log if m["message"].startswith("
 problems = []
 if sys.argv[2] != "130":
     problems.append(f"exit {sys.argv[2]}, expected 130 (stopped by q)")
-if not 2 <= len(frames) < 25:
-    problems.append(f"{len(frames)} frames sent, expected a few of 25")
+if not 2 <= len(frames) < 201:
+    problems.append(f"{len(frames)} frames sent, expected a few of 201")
 if len(held) != 1 or not 0.9 <= held[0] <= 3.0:
     problems.append(f"pauses recorded on /log: {held} s, expected one of about 1.5 s")
 print(f"keyboard: {len(frames)} frames sent, paused {held} s, exit {sys.argv[2]}: " + ("ok" if not problems else "; ".join(problems)))

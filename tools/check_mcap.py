@@ -58,9 +58,12 @@ def main() -> int:
             json.loads(schema.data)  # the schema is JSON
         counts = {topic: 0 for topic in CHANNELS}
         last_time = {}
+        ease_steps = 1
         for schema, channel, message in reader.iter_messages(log_time_order=False):
             counts[channel.topic] += 1
-            json.loads(message.data)
+            payload = json.loads(message.data)
+            if channel.topic == "/plan/params":
+                ease_steps = payload.get("ease_steps", 1)
             if message.log_time < last_time.get(channel.topic, 0):
                 problems.append(f"{channel.topic}: log time goes back at sequence {message.sequence}")
             last_time[channel.topic] = message.log_time
@@ -78,7 +81,8 @@ def main() -> int:
         "/plan/params": 1,
         "/plan/targets": n,
         "/ik/solution": 2 * n,
-        "/ssc32/command": n + 1,  # the start frame (the neutral stance, no move time), then one per pose
+        # The start frame (the neutral stance, no move time), then each pose's eased moves.
+        "/ssc32/command": 1 + ease_steps * n,
         "/tf": n,
         "/scene": n,
         "/joint_states": n,

@@ -13,7 +13,7 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/kokone-target}"
 cargo test --release --workspace --locked
 
-python3 -c 'import mcap, yourdfpy, mujoco' 2>/dev/null || python3 -m pip install --quiet --disable-pip-version-check 'mcap==1.6.0' 'yourdfpy==0.0.60' 'mujoco==3.3.0'
+python3 -c 'import mcap, yourdfpy, mujoco, scipy' 2>/dev/null || python3 -m pip install --quiet --disable-pip-version-check 'mcap==1.6.0' 'yourdfpy==0.0.60' 'mujoco==3.3.0' 'scipy==1.17.1'
 # Debian packages: rsvg-convert renders the SVGs, tmux gives the keyboard check a terminal.
 need_deb() {
   command -v "$1" >/dev/null && return 0
@@ -47,6 +47,8 @@ for walk in walk-analytic walk-ga-seed1; do
   "$kokone" replay "recordings/$walk.mcap" --sim --out "$scratch/sim-$walk.mcap" > /dev/null
 done
 python3 tools/check_sim_mujoco.py "$scratch"/sim-*.mcap recordings/sim-*.mcap
+# The ZMP preview controller against scipy's Riccati solver.
+python3 tools/check_preview.py "$kokone"
 "$kokone" plot "$scratch/walk.mcap" --out "$scratch/plots" > /dev/null
 for svg in "$scratch"/plots/*.svg; do
   rsvg-convert "$svg" -o "${svg%.svg}.png"

@@ -14,6 +14,7 @@ use kokone_model::{ModelError, Side};
 use nalgebra::Isometry3;
 
 pub mod clearance;
+pub mod preview;
 pub mod stability;
 pub mod stiffness;
 pub mod targets;

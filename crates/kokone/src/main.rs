@@ -91,6 +91,29 @@ enum Command {
     /// Benchmarks that are experiments (wall-clock figures, not tests).
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Solve the ZMP preview controller (Kajita et al. 2003, cart-table model) and print its
+    /// Riccati solution, residual and gains (JSON); default: Kajita's published parameters.
+    PreviewGains(PreviewGainsArgs),
+}
+
+/// The preview controller's parameters (SI units).
+#[derive(Debug, clap::Args)]
+struct PreviewGainsArgs {
+    /// Control period, seconds.
+    #[arg(long, default_value_t = 0.005)]
+    period_s: f64,
+    /// Height of the centre of mass, metres.
+    #[arg(long, default_value_t = 0.814)]
+    com_height_m: f64,
+    /// Weight of the ZMP error.
+    #[arg(long, default_value_t = 1.0)]
+    q_e: f64,
+    /// Weight of the jerk increment.
+    #[arg(long, default_value_t = 1e-6)]
+    r: f64,
+    /// Preview horizon, seconds.
+    #[arg(long, default_value_t = 1.6)]
+    preview_s: f64,
 }
 
 #[derive(Debug, Subcommand)]
@@ -161,6 +184,20 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Fk(args) => kinematics::fk(&robot, args),
         Command::Ik(args) => kinematics::ik(&robot, args),
         Command::Robot => io::print_json(robot.description()),
+        Command::PreviewGains(a) => {
+            let params = kokone_gait::preview::PreviewParams {
+                period_s: a.period_s,
+                com_height_m: a.com_height_m,
+                q_e: a.q_e,
+                r: a.r,
+                preview_s: a.preview_s,
+            };
+            let gains = anyhow::Context::context(
+                kokone_gait::preview::preview_gains(&params),
+                "the preview controller cannot be solved",
+            )?;
+            io::print_json(&gains)
+        }
         Command::Plot { file, out } => recording_cmd::plot(file, out, files()),
         Command::Export(ExportCommand::Rerun { input, output }) => recording_cmd::export_rerun(input, output, files()),
         Command::Urdf { out } => kinematics::write_urdf(&robot, out.as_deref(), files()),
