@@ -8,12 +8,16 @@
 //! polygon (the sole of the standing foot, or the convex hull of both soles) and the margin — the
 //! signed distance from the projection to the polygon's edge, positive inside.
 //!
+//! For a dynamic walk (in progress): [`footsteps`] (footsteps and the ZMP reference) and
+//! [`preview`] (ZMP preview control on the cart-table model).
+//!
 //! Everything here is pure: no files, clock or output.
 
 use kokone_model::{ModelError, Side};
 use nalgebra::Isometry3;
 
 pub mod clearance;
+pub mod footsteps;
 pub mod preview;
 pub mod stability;
 pub mod stiffness;

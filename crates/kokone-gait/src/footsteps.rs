@@ -1,0 +1,203 @@
+//! Footsteps for a dynamic walk, and the ZMP reference they imply.
+//!
+//! A request (speed, number of steps, width, step time, double-support fraction) becomes a list
+//! of [`Footstep`]s: where each foot lands and when. The reference zero-moment point rests on
+//! the support foot's sole centre in single support and moves linearly from one support foot to
+//! the next in double support; it starts and ends between the feet.
+
+use serde::{Deserialize, Serialize};
+
+use crate::GaitError;
+use kokone_model::Side;
+
+/// What the user asks of the walk.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FootstepRequest {
+    /// Forward speed, m/s (step length = speed × step time).
+    pub speed_m_s: f64,
+    /// Steps (each a foot lifted and put down ahead).
+    pub steps: u32,
+    /// Distance between the feet's centres, sideways, m.
+    pub step_width_m: f64,
+    /// Time of one step (single and double support), s.
+    pub step_time_s: f64,
+    /// Share of a step spent on both feet.
+    pub double_support_fraction: f64,
+}
+
+impl FootstepRequest {
+    /// The step length.
+    pub fn step_length_m(&self) -> f64 {
+        self.speed_m_s * self.step_time_s
+    }
+
+    /// Refuses values that have no meaning (the reach and the servos are checked later, by
+    /// the planner, with their limits named).
+    pub fn validate(&self) -> Result<(), GaitError> {
+        let check = |parameter: &'static str, value: f64, ok: bool, expected: &'static str| {
+            if value.is_finite() && ok {
+                Ok(())
+            } else {
+                Err(GaitError::InvalidParameter { parameter, value, expected })
+            }
+        };
+        check("speed_m_s", self.speed_m_s, self.speed_m_s >= 0.0, "a speed of at least 0")?;
+        check("steps", f64::from(self.steps), (1..=10_000).contains(&self.steps), "1 to 10000 steps")?;
+        check("step_width_m", self.step_width_m, self.step_width_m > 0.0, "a positive width")?;
+        check("step_time_s", self.step_time_s, self.step_time_s > 0.0, "a positive time")?;
+        check(
+            "double_support_fraction",
+            self.double_support_fraction,
+            self.double_support_fraction > 0.0 && self.double_support_fraction < 1.0,
+            "a fraction strictly between 0 and 1",
+        )
+    }
+}
+
+/// One foot put down.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Footstep {
+    /// 0: the feet where they start (both listed), then one per step.
+    pub index: u32,
+    /// Which foot.
+    pub side: Side,
+    /// Where its sole centre is on the floor, m (x forward, y left).
+    pub position_m: [f64; 2],
+    /// When it is down from, s (0 for the starting feet).
+    pub down_from_s: f64,
+}
+
+/// The footsteps of a request: the two starting feet, then `steps` steps (the right foot
+/// first), the last bringing the feet together; and the total time, with one step time of
+/// double support at each end.
+pub fn plan_footsteps(request: &FootstepRequest) -> Result<(Vec<Footstep>, f64), GaitError> {
+    request.validate()?;
+    let half = request.step_width_m / 2.0;
+    let y = |side: Side| if side == Side::Right { -half } else { half };
+    let length = request.step_length_m();
+    let mut steps = vec![
+        Footstep { index: 0, side: Side::Right, position_m: [0.0, y(Side::Right)], down_from_s: 0.0 },
+        Footstep { index: 0, side: Side::Left, position_m: [0.0, y(Side::Left)], down_from_s: 0.0 },
+    ];
+    let mut x = [0.0, 0.0]; // right, left
+    for k in 1..=request.steps {
+        let side = if k % 2 == 1 { Side::Right } else { Side::Left };
+        let i = usize::from(side == Side::Left);
+        let other = x[1 - i];
+        // The first step goes half a length ahead, the last alongside the other foot.
+        x[i] = if k == request.steps {
+            other
+        } else if k == 1 {
+            other + length / 2.0
+        } else {
+            other + length
+        };
+        let down = request.step_time_s * (f64::from(k) + 1.0);
+        steps.push(Footstep { index: k, side, position_m: [x[i], y(side)], down_from_s: down });
+    }
+    let total = request.step_time_s * (f64::from(request.steps) + 2.0);
+    Ok((steps, total))
+}
+
+/// The reference ZMP (x, y) at every `period_s` from 0 to `total_s`: between the feet at the
+/// start; each step begins with double support (`double_support_fraction` of the step time,
+/// moving onto the standing foot), then single support on it while the other swings.
+pub fn zmp_reference(request: &FootstepRequest, steps: &[Footstep], total_s: f64, period_s: f64) -> Vec<[f64; 2]> {
+    let n = (total_s / period_s).round() as usize + 1;
+    let t_step = request.step_time_s;
+    let t_double = t_step * request.double_support_fraction;
+    let start = |s: &[Footstep]| -> [f64; 2] {
+        let (r, l) = (s[0].position_m, s[1].position_m);
+        [(r[0] + l[0]) / 2.0, (r[1] + l[1]) / 2.0]
+    };
+    // Support points in order: between the feet, then the foot that stands during each step.
+    let mut points = vec![start(steps)];
+    let mut latest = [steps[0].position_m, steps[1].position_m];
+    for s in &steps[2..] {
+        let i = usize::from(s.side == Side::Left);
+        // While `s` swings, the other foot stands.
+        points.push(latest[1 - i]);
+        latest[i] = s.position_m;
+    }
+    let end = [(latest[0][0] + latest[1][0]) / 2.0, (latest[0][1] + latest[1][1]) / 2.0];
+    points.push(end);
+    let lerp = |a: [f64; 2], b: [f64; 2], u: f64| [a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])];
+    (0..n)
+        .map(|k| {
+            let t = k as f64 * period_s;
+            // Phase j: from t_step·j; the first t_double of it moves from point j to j + 1.
+            let j = ((t / t_step).floor() as usize).min(points.len() - 1);
+            let local = t - j as f64 * t_step;
+            let (from, to) = (points[j.saturating_sub(1)], points[j]);
+            if j == 0 {
+                points[0]
+            } else if local < t_double {
+                lerp(from, to, local / t_double)
+            } else {
+                to
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn request() -> FootstepRequest {
+        FootstepRequest {
+            speed_m_s: 0.1,
+            steps: 6,
+            step_width_m: 0.045,
+            step_time_s: 0.3,
+            double_support_fraction: 0.2,
+        }
+    }
+
+    #[test]
+    fn steps_alternate_and_advance_by_speed_times_step_time() {
+        let (steps, total) = plan_footsteps(&request()).unwrap();
+        assert_eq!(steps.len(), 8);
+        assert!((total - 2.4).abs() < 1e-12);
+        assert_eq!(steps[2].side, Side::Right);
+        assert_eq!(steps[3].side, Side::Left);
+        assert!((steps[2].position_m[0] - 0.015).abs() < 1e-12, "half a step first: {:?}", steps[2]);
+        assert!((steps[3].position_m[0] - 0.045).abs() < 1e-12, "{:?}", steps[3]);
+        let last = steps[7];
+        assert!((last.position_m[0] - steps[6].position_m[0]).abs() < 1e-12, "the feet end together");
+    }
+
+    #[test]
+    fn the_reference_is_continuous_and_on_the_standing_sole_in_single_support() {
+        let r = request();
+        let (steps, total) = plan_footsteps(&r).unwrap();
+        let z = zmp_reference(&r, &steps, total, 0.01);
+        assert_eq!(z.len(), 241);
+        // Continuous: the largest move between two samples is a step's diagonal over the six
+        // samples of a double support.
+        let max_jump = z.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).fold(0.0, f64::max);
+        let bound = r.step_length_m().hypot(r.step_width_m) / 6.0;
+        assert!(max_jump <= bound + 1e-12, "{max_jump} vs {bound}");
+        // During the first step (0.3–0.6 s) the right foot swings: after the double support
+        // (0.06 s) the ZMP is on the left sole.
+        let k = 50; // 0.5 s
+        assert!((z[k][1] - 0.0225).abs() < 1e-12 && z[k][0].abs() < 1e-12, "{:?}", z[k]);
+        assert!(z[0] == [0.0, 0.0] && z[240][1].abs() < 1e-12, "between the feet at both ends");
+    }
+
+    #[test]
+    fn meaningless_requests_are_refused_with_the_parameter_named() {
+        for (bad, name) in [
+            (FootstepRequest { speed_m_s: -0.1, ..request() }, "speed_m_s"),
+            (FootstepRequest { steps: 0, ..request() }, "steps"),
+            (FootstepRequest { step_time_s: 0.0, ..request() }, "step_time_s"),
+            (FootstepRequest { double_support_fraction: 1.0, ..request() }, "double_support_fraction"),
+        ] {
+            match plan_footsteps(&bad) {
+                Err(GaitError::InvalidParameter { parameter, .. }) => assert_eq!(parameter, name),
+                other => panic!("{other:?}"),
+            }
+        }
+    }
+}
