@@ -68,9 +68,14 @@ pub struct Footstep {
     pub down_from_s: f64,
 }
 
+/// Time on both feet before the first step and after the last: the preview controller starts
+/// the centre of mass moving before the first step (a horizon's worth of reference ahead), and
+/// it settles between the feet at the end.
+pub const STANDING_S: f64 = 1.0;
+
 /// The footsteps of a request: the two starting feet, then `steps` steps (the right foot
-/// first), the last bringing the feet together; and the total time, with one step time of
-/// double support at each end.
+/// first), the last bringing the feet together; and the total time, with [`STANDING_S`] on both
+/// feet at each end.
 pub fn plan_footsteps(request: &FootstepRequest) -> Result<(Vec<Footstep>, f64), GaitError> {
     request.validate()?;
     let half = request.step_width_m / 2.0;
@@ -93,10 +98,10 @@ pub fn plan_footsteps(request: &FootstepRequest) -> Result<(Vec<Footstep>, f64),
         } else {
             other + length
         };
-        let down = request.step_time_s * (f64::from(k) + 1.0);
+        let down = STANDING_S + request.step_time_s * f64::from(k);
         steps.push(Footstep { index: k, side, position_m: [x[i], y(side)], down_from_s: down });
     }
-    let total = request.step_time_s * (f64::from(request.steps) + 2.0);
+    let total = 2.0 * STANDING_S + request.step_time_s * f64::from(request.steps);
     Ok((steps, total))
 }
 
@@ -123,20 +128,22 @@ pub fn zmp_reference(request: &FootstepRequest, steps: &[Footstep], total_s: f64
     let end = [(latest[0][0] + latest[1][0]) / 2.0, (latest[0][1] + latest[1][1]) / 2.0];
     points.push(end);
     let lerp = |a: [f64; 2], b: [f64; 2], u: f64| [a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])];
+    let last_step_end = STANDING_S + t_step * (points.len() - 2) as f64;
     (0..n)
         .map(|k| {
             let t = k as f64 * period_s;
-            // Phase j: from t_step·j; the first t_double of it moves from point j to j + 1.
-            let j = ((t / t_step).floor() as usize).min(points.len() - 1);
-            let local = t - j as f64 * t_step;
-            let (from, to) = (points[j.saturating_sub(1)], points[j]);
-            if j == 0 {
-                points[0]
-            } else if local < t_double {
-                lerp(from, to, local / t_double)
-            } else {
-                to
+            if t < STANDING_S {
+                return points[0];
             }
+            // Step j (1-based) from STANDING_S + t_step·(j − 1); its first t_double moves the
+            // ZMP from point j − 1 to point j. After the last step, one more transfer to the end.
+            let (j, local) = if t < last_step_end {
+                let j = ((t - STANDING_S) / t_step).floor() as usize + 1;
+                (j, t - STANDING_S - t_step * (j - 1) as f64)
+            } else {
+                (points.len() - 1, t - last_step_end)
+            };
+            if local < t_double { lerp(points[j - 1], points[j], local / t_double) } else { points[j] }
         })
         .collect()
 }
@@ -159,7 +166,7 @@ mod tests {
     fn steps_alternate_and_advance_by_speed_times_step_time() {
         let (steps, total) = plan_footsteps(&request()).unwrap();
         assert_eq!(steps.len(), 8);
-        assert!((total - 2.4).abs() < 1e-12);
+        assert!((total - 3.8).abs() < 1e-12, "1 s standing at each end and six 0.3 s steps");
         assert_eq!(steps[2].side, Side::Right);
         assert_eq!(steps[3].side, Side::Left);
         assert!((steps[2].position_m[0] - 0.015).abs() < 1e-12, "half a step first: {:?}", steps[2]);
@@ -173,17 +180,54 @@ mod tests {
         let r = request();
         let (steps, total) = plan_footsteps(&r).unwrap();
         let z = zmp_reference(&r, &steps, total, 0.01);
-        assert_eq!(z.len(), 241);
+        assert_eq!(z.len(), 381);
         // Continuous: the largest move between two samples is a step's diagonal over the six
         // samples of a double support.
         let max_jump = z.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).fold(0.0, f64::max);
         let bound = r.step_length_m().hypot(r.step_width_m) / 6.0;
         assert!(max_jump <= bound + 1e-12, "{max_jump} vs {bound}");
-        // During the first step (0.3–0.6 s) the right foot swings: after the double support
+        // During the first step (1.0–1.3 s) the right foot swings: after the double support
         // (0.06 s) the ZMP is on the left sole.
-        let k = 50; // 0.5 s
+        let k = 120; // 1.2 s
         assert!((z[k][1] - 0.0225).abs() < 1e-12 && z[k][0].abs() < 1e-12, "{:?}", z[k]);
-        assert!(z[0] == [0.0, 0.0] && z[240][1].abs() < 1e-12, "between the feet at both ends");
+        assert!(z[0] == [0.0, 0.0] && z[99] == [0.0, 0.0], "standing between the feet for the first second");
+        assert!(z[380][1].abs() < 1e-12 && (z[380][0] - steps[7].position_m[0]).abs() < 1e-12, "and at the end");
+    }
+
+    #[test]
+    #[allow(clippy::print_stdout, reason = "the test prints BENCHMARKS.md's tracking table")]
+    fn zmp_tracking_at_ten_centimetres_a_second() {
+        // `cargo test -p kokone-gait zmp_tracking -- --nocapture` prints the table of
+        // BENCHMARKS.md: the cart-table ZMP against the reference, per axis.
+        use crate::preview::{PreviewParams, preview_gains};
+        let req = FootstepRequest { steps: 20, ..request() };
+        let (steps, total) = plan_footsteps(&req).unwrap();
+        for r in [1e-6, 1e-8, 1e-9] {
+            let params = PreviewParams { period_s: 0.02, com_height_m: 0.21, q_e: 1.0, r, preview_s: 1.0 };
+            let gains = preview_gains(&params).unwrap();
+            let z = zmp_reference(&req, &steps, total, params.period_s);
+            let mut figures = Vec::new();
+            for axis in 0..2 {
+                let reference: Vec<f64> = z.iter().map(|v| v[axis]).collect();
+                let e: Vec<f64> = gains.track(&reference).iter().zip(&reference).map(|(o, r)| o.zmp_m - r).collect();
+                let rms = (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt();
+                let max = e.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                figures.push((rms, max));
+            }
+            println!(
+                "R {r:e}: forward RMS {:.3} mm, max {:.3} mm; sideways RMS {:.3} mm, max {:.3} mm",
+                figures[0].0 * 1e3,
+                figures[0].1 * 1e3,
+                figures[1].0 * 1e3,
+                figures[1].1 * 1e3
+            );
+            if r <= 1e-9 {
+                assert!(figures[1].0 <= 0.5e-3 && figures[0].0 <= 0.5e-3, "{figures:?}");
+            }
+            if r >= 1e-6 {
+                assert!(figures[1].0 > 0.5e-3, "Kajita's R is too large at this scale: {figures:?}");
+            }
+        }
     }
 
     #[test]
