@@ -148,6 +148,38 @@ pub fn zmp_reference(request: &FootstepRequest, steps: &[Footstep], total_s: f64
         .collect()
 }
 
+/// A swing foot's position at `tau` ∈ [0, 1] of its swing from `from` to `to` (floor points, m),
+/// lifted `lift_m` at mid-swing: horizontally the minimum-jerk profile `10τ³ − 15τ⁴ + 6τ⁵`,
+/// vertically `64 τ³ (1 − τ)³ × lift`; position, velocity and acceleration are continuous and
+/// the velocity is zero at lift-off and touch-down.
+pub fn swing_foot(from: [f64; 2], to: [f64; 2], lift_m: f64, tau: f64) -> [f64; 3] {
+    let t = tau.clamp(0.0, 1.0);
+    let s = t * t * t * (10.0 - 15.0 * t + 6.0 * t * t);
+    let z = 64.0 * (t * (1.0 - t)).powi(3) * lift_m;
+    [from[0] + s * (to[0] - from[0]), from[1] + s * (to[1] - from[1]), z]
+}
+
+/// Where both feet are at time `t` (right, left; x, y, z in m): on the floor at their latest
+/// footstep, or swinging ([`swing_foot`]) during their step's single support.
+pub fn feet_at(request: &FootstepRequest, steps: &[Footstep], lift_m: f64, t: f64) -> [[f64; 3]; 2] {
+    let t_step = request.step_time_s;
+    let t_double = t_step * request.double_support_fraction;
+    let mut feet = [steps[0].position_m, steps[1].position_m].map(|p| [p[0], p[1], 0.0]);
+    for s in &steps[2..] {
+        let i = usize::from(s.side == Side::Left);
+        let lift_off = s.down_from_s - t_step + t_double;
+        if t >= s.down_from_s {
+            feet[i] = [s.position_m[0], s.position_m[1], 0.0];
+        } else if t > lift_off {
+            let from = [feet[i][0], feet[i][1]];
+            feet[i] = swing_foot(from, s.position_m, lift_m, (t - lift_off) / (s.down_from_s - lift_off));
+        } else {
+            break;
+        }
+    }
+    feet
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -228,6 +260,50 @@ mod tests {
                 assert!(figures[1].0 > 0.5e-3, "Kajita's R is too large at this scale: {figures:?}");
             }
         }
+    }
+
+    #[test]
+    fn a_swing_starts_and_stops_at_rest_and_peaks_at_the_lift() {
+        let (a, b) = ([0.0, -0.0225], [0.03, -0.0225]);
+        assert_eq!(swing_foot(a, b, 0.01, 0.0), [0.0, -0.0225, 0.0]);
+        assert_eq!(swing_foot(a, b, 0.01, 1.0), [0.03, -0.0225, 0.0]);
+        let mid = swing_foot(a, b, 0.01, 0.5);
+        assert!((mid[2] - 0.01).abs() < 1e-15 && (mid[0] - 0.015).abs() < 1e-15, "{mid:?}");
+        let h = 1e-6;
+        for tau in [0.0, 1.0 - h] {
+            let (p, q) = (swing_foot(a, b, 0.01, tau), swing_foot(a, b, 0.01, tau + h));
+            let speed = ((q[0] - p[0]).hypot(q[2] - p[2])) / h;
+            assert!(speed < 1e-6, "at rest at {tau}: {speed}");
+        }
+        // Never below the floor, never beyond its ends.
+        for k in 0..=100 {
+            let p = swing_foot(a, b, 0.01, f64::from(k) / 100.0);
+            assert!(p[2] >= 0.0 && (0.0..=0.03).contains(&p[0]), "{p:?}");
+        }
+    }
+
+    #[test]
+    fn the_feet_swing_one_at_a_time_and_land_on_their_footsteps() {
+        let r = request();
+        let (steps, total) = plan_footsteps(&r).unwrap();
+        let period = 0.01;
+        // The fastest swing: two step lengths in the 0.24 s of single support, at the
+        // minimum-jerk profile's peak of 1.875 × the mean speed (4.7 mm in 10 ms), plus the lift.
+        let bound = 1.875 * 2.0 * r.step_length_m() / 0.24 * period + 0.001;
+        let mut previous = feet_at(&r, &steps, 0.01, 0.0);
+        for k in 1..=((total / period).round() as usize) {
+            let t = k as f64 * period;
+            let feet = feet_at(&r, &steps, 0.01, t);
+            assert!(feet[0][2] == 0.0 || feet[1][2] == 0.0, "one foot down at {t}: {feet:?}");
+            for (f, p) in feet.iter().zip(&previous) {
+                let moved = (f[0] - p[0]).hypot(f[2] - p[2]);
+                assert!(moved < bound, "continuous at {t}: {moved} vs {bound}");
+            }
+            previous = feet;
+        }
+        let end = feet_at(&r, &steps, 0.01, total);
+        assert_eq!(end[0][..2], steps[6].position_m[..]);
+        assert_eq!(end[1][..2], steps[7].position_m[..]);
     }
 
     #[test]
