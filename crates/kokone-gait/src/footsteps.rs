@@ -35,13 +35,7 @@ impl FootstepRequest {
     /// Refuses values that have no meaning (the reach and the servos are checked later, by
     /// the planner, with their limits named).
     pub fn validate(&self) -> Result<(), GaitError> {
-        let check = |parameter: &'static str, value: f64, ok: bool, expected: &'static str| {
-            if value.is_finite() && ok {
-                Ok(())
-            } else {
-                Err(GaitError::InvalidParameter { parameter, value, expected })
-            }
-        };
+        let check = GaitError::check_parameter;
         check("speed_m_s", self.speed_m_s, self.speed_m_s >= 0.0, "a speed of at least 0")?;
         check("steps", f64::from(self.steps), (1..=10_000).contains(&self.steps), "1 to 10000 steps")?;
         check("step_width_m", self.step_width_m, self.step_width_m > 0.0, "a positive width")?;

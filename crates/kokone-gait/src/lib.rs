@@ -102,6 +102,13 @@ pub fn standing_pose(
     }
 }
 
+impl GaitError {
+    /// `Ok` if `value` is finite and `ok`, else [`GaitError::InvalidParameter`] naming it.
+    pub fn check_parameter(parameter: &'static str, value: f64, ok: bool, expected: &'static str) -> Result<(), Self> {
+        if ok && value.is_finite() { Ok(()) } else { Err(GaitError::InvalidParameter { parameter, value, expected }) }
+    }
+}
+
 /// Everything that can make a plan impossible.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GaitError {

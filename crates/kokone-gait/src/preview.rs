@@ -55,13 +55,7 @@ impl PreviewParams {
 
     /// Refuses values that have no meaning.
     pub fn validate(&self) -> Result<(), GaitError> {
-        let check = |parameter: &'static str, value: f64, ok: bool, expected: &'static str| {
-            if value.is_finite() && ok {
-                Ok(())
-            } else {
-                Err(GaitError::InvalidParameter { parameter, value, expected })
-            }
-        };
+        let check = GaitError::check_parameter;
         check(
             "period_s",
             self.period_s,

@@ -66,13 +66,7 @@ impl Default for WalkParams {
 
 impl WalkParams {
     fn validate(&self) -> Result<(), GaitError> {
-        let check = |parameter, value: f64, ok: bool, expected| {
-            if ok && value.is_finite() {
-                Ok(())
-            } else {
-                Err(GaitError::InvalidParameter { parameter, value, expected })
-            }
-        };
+        let check = GaitError::check_parameter;
         check("step_length_m", self.step_length_m, (0.0..=0.2).contains(&self.step_length_m), "between 0 and 0.2 m")?;
         check(
             "foot_lift_m",

@@ -446,9 +446,12 @@ impl Sim {
     /// rotation a drag that would hold back the whole robot's rocking.
     fn set_armature(&mut self) {
         let armature = self.options.servo.rotor_inertia_kg_m2;
+        // The whole robot is one multibody: every joint's handle reaches it.
+        if let Some((mb, _)) = self.joints.first().and_then(|j| self.multibody_joints.get_mut(j.joint)) {
+            mb.damping_mut().fill(0.0);
+        }
         for joint in &self.joints {
             if let Some((mb, link_id)) = self.multibody_joints.get_mut(joint.joint) {
-                mb.damping_mut().fill(0.0);
                 let Some(link) = mb.link(link_id) else { continue };
                 let (start, n) = (link.assembly_id(), link.joint().ndofs());
                 let dofs = mb.armature_mut();
