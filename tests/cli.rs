@@ -146,7 +146,11 @@ fn urdf_names_match_the_tf_frames_and_joint_states() {
         }
     }
     assert!(urdf.contains("<limit lower=\"-1.5707963267948966\" upper=\"0\""), "the knee's range");
-    assert_eq!(urdf.matches("type=\"revolute\"").count(), 12);
+    for joint in ["right_shoulder_pitch", "left_elbow_pitch", "head_pan", "head_tilt"] {
+        assert!(urdf.contains(&format!("<joint name=\"{joint}\" type=\"revolute\"")), "{joint}");
+        assert!(urdf.contains(&format!("<link name=\"{joint}_link\">")), "{joint}_link");
+    }
+    assert_eq!(urdf.matches("type=\"revolute\"").count(), 22, "12 leg, 8 arm and 2 head joints");
 }
 
 #[test]

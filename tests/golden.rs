@@ -19,8 +19,14 @@ const GOLDEN: &[(&str, &[&str], i32)] = &[
         &["run", "--allow-unstable", "--targets", "@targets/thesis-example-4.json", "--seed", "4"],
         0,
     ),
-    // The simulator: a pose on one foot that stands, and the thesis' example 3, which falls.
+    // The simulator: a pose on one foot that stands, the arms and head swung (their reaction on
+    // the torso), and the thesis' example 3, which falls.
     ("sim-one-foot.mcap", &["run", "--sim", "--solver", "analytic", "--targets", "@targets/one-foot-right.json"], 0),
+    (
+        "sim-arms-and-head.mcap",
+        &["run", "--sim", "--solver", "analytic", "--targets", "@targets/arms-and-head.json"],
+        0,
+    ),
     (
         "sim-fall-example-3.mcap",
         &["run", "--sim", "--solver", "analytic", "--allow-unstable", "--targets", "@targets/thesis-example-3.json"],

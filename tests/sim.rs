@@ -123,7 +123,7 @@ fn plot_and_rerun_export_show_the_simulated_robot() {
     let run = kokone(&["plot", &fall, "--out", dir.to_str().unwrap()]);
     assert_eq!(run.status.code(), Some(0), "{}", String::from_utf8_lossy(&run.stderr));
     let svg = std::fs::read_to_string(dir.join("simulated.svg")).unwrap();
-    assert!(svg.contains("FELL at 1.75 s"), "the verdict is the picture's title");
+    assert!(svg.contains("FELL at 1.74 s"), "the verdict is the picture's title");
     let rrd = dir.join("fall.rrd");
     let run = kokone(&["export", "rerun", &fall, rrd.to_str().unwrap()]);
     let stdout = String::from_utf8_lossy(&run.stdout);

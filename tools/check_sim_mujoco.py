@@ -124,6 +124,7 @@ def simulate(path, tolerance_deg):
     model = build(urdf, description, options, names)
     data = mujoco.MjData(model)
     neutral = {j["name"]: j["neutral_rad"] for side in ["right", "left"] for j in description["legs"][side]["joints"]}
+    neutral.update({j["name"]: j["neutral_rad"] for j in description["other_joints"]})
     place(model, data, [neutral[n] for n in names], names, options["initial_pitch_rad"], description["foot"])
     times = np.array([s["time_s"] for s in states])
     commanded = np.array([s["commanded_rad"] for s in states])

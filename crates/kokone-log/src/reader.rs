@@ -203,6 +203,8 @@ struct Scan<'a> {
     open_damage: Option<usize>,
     /// The statistics record's message count, until the footer's CRC vouches for it.
     declared: Option<u64>,
+    /// Whether a chunk has been read: the file keeps its messages in chunks.
+    chunked: bool,
 }
 
 /// Reads every complete message of a recording. A truncated or damaged file is not an error:
@@ -217,6 +219,7 @@ pub fn read(bytes: &[u8]) -> Result<Recording, LogError> {
         schema_names: BTreeMap::new(),
         pending: Vec::new(),
         open_damage: None,
+        chunked: false,
         declared: None,
     };
     scan.run();
@@ -444,6 +447,7 @@ impl Scan<'_> {
             Record::Chunk { header, data } => {
                 let content = chunk_content(&header, &data)?;
                 let records = chunk_records(&content)?;
+                self.chunked = true;
                 for r in records {
                     self.take(r);
                 }
@@ -474,6 +478,12 @@ impl Scan<'_> {
             }
             Record::Unknown { opcode, .. } if opcode < 0x80 => {
                 return Err(format!("opcode 0x{opcode:02x} is not an MCAP record"));
+            }
+            // A chunked file's messages are in its chunks (no writer mixes the two, and no CRC
+            // vouches for a message outside one): one here is damage, such as a message index
+            // whose opcode was flipped (0x07 → 0x05), whose entries would read as a message.
+            Record::Message { .. } if self.chunked => {
+                return Err("a message record outside a chunk in a chunked file".into());
             }
             other => self.take(other),
         }

@@ -73,7 +73,13 @@ fn flipped_bytes_cost_at_most_the_chunk_they_are_in() {
                     assert!(kept.contains(s), "{name} case {case}: flip at {at} lost message {s} of an intact chunk");
                 }
             }
-            assert!(kept.windows(2).all(|w| w[0] < w[1]), "{name} case {case}: order");
+            assert!(
+                kept.windows(2).all(|w| w[0] < w[1]),
+                "{name} case {case}: order, flip at {at} of {}: {:?} {:?}",
+                bad.len(),
+                kept.windows(2).find(|w| w[0] >= w[1]),
+                rec.damage
+            );
             for m in &rec.messages {
                 let original = &whole.messages[m.sequence as usize];
                 assert!(

@@ -33,7 +33,8 @@ pub struct RobotDescription {
     pub servo_model: ServoModel,
     /// The two legs.
     pub legs: Legs,
-    /// Arm and head joints (no kinematics, a servo each).
+    /// Arm and head joints: a servo each; with a [`JointLink`], a rigid link at its joint
+    /// (the URDF and the simulator articulate it; the planner holds it at neutral).
     pub other_joints: Vec<JointSpec>,
     /// Mass model for the centre of mass.
     pub mass: MassModel,
@@ -121,6 +122,26 @@ pub struct JointSpec {
     pub max_rad: f64,
     /// Value in the neutral standing pose.
     pub neutral_rad: f64,
+    /// Where an arm or head joint sits (leg joints have the DH table instead).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<JointLink>,
+}
+
+/// An arm or head joint's place: a revolute joint at `origin_in_parent_m` of its parent frame,
+/// turning about `axis` (in the parent frame) by the joint's angle, into the frame
+/// `<joint>_link` ([`crate::frames::joint_link_frame`]) that masses can be attached to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointLink {
+    /// `hip`, or the link frame of an earlier joint of `other_joints`.
+    pub parent: String,
+    /// The joint's origin in the parent frame, metres.
+    pub origin_in_parent_m: [f64; 3],
+    /// The joint's axis in the parent frame (normalised on use).
+    pub axis: [f64; 3],
+    /// Where the figures come from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<String>,
 }
 
 impl JointSpec {
@@ -244,10 +265,40 @@ impl RobotDescription {
             }
             for (i, joint) in leg.joints.iter().enumerate() {
                 check_joint(&format!("{at}.joints[{i}]"), joint)?;
+                if joint.link.is_some() {
+                    return bad(
+                        format!("{at}.joints[{i}] ({}).link", joint.name),
+                        "a leg joint's place is its DH row; remove the link".into(),
+                    );
+                }
             }
         }
         for (i, joint) in self.other_joints.iter().enumerate() {
             check_joint(&format!("other_joints[{i}]"), joint)?;
+            let Some(link) = &joint.link else { continue };
+            let at = format!("other_joints[{i}] ({}).link", joint.name);
+            let earlier = self.other_joints[..i]
+                .iter()
+                .any(|j| j.link.is_some() && crate::frames::joint_link_frame(&j.name) == link.parent);
+            if link.parent != crate::frames::HIP && !earlier {
+                return bad(
+                    format!("{at}.parent"),
+                    format!(
+                        "unknown frame {:?}: expected \"hip\" or \"<joint>_link\" of an earlier articulated joint",
+                        link.parent
+                    ),
+                );
+            }
+            for (k, v) in link.origin_in_parent_m.iter().enumerate() {
+                check_finite(&format!("{at}.origin_in_parent_m[{k}]"), *v)?;
+            }
+            for (k, v) in link.axis.iter().enumerate() {
+                check_finite(&format!("{at}.axis[{k}]"), *v)?;
+            }
+            let norm = link.axis.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if norm < 1e-6 {
+                return bad(format!("{at}.axis"), "must not be zero".into());
+            }
         }
         let mut names: Vec<&str> = self.servo_names().collect();
         names.sort_unstable();
@@ -262,10 +313,20 @@ impl RobotDescription {
             for (k, v) in link.com_m.iter().enumerate() {
                 check_finite(&format!("{at}.com_m[{k}]"), *v)?;
             }
-            if crate::frames::MassFrame::parse(&link.frame).is_none() {
+            let known = match crate::frames::MassFrame::parse(&link.frame) {
+                Some(crate::frames::MassFrame::JointLink { joint }) => {
+                    self.other_joints.iter().any(|j| j.link.is_some() && j.name == joint)
+                }
+                Some(_) => true,
+                None => false,
+            };
+            if !known {
                 return bad(
                     format!("{at}.frame"),
-                    format!("unknown frame {:?}: expected \"hip\" or \"<right|left>_leg_link<1..6>\"", link.frame),
+                    format!(
+                        "unknown frame {:?}: expected \"hip\", \"<right|left>_leg_link<1..6>\" or \"<joint>_link\" of an articulated joint",
+                        link.frame
+                    ),
                 );
             }
             sum_kg += link.mass_kg;

@@ -115,9 +115,14 @@ pub fn foot_frame(side: Side) -> String {
     format!("{side}_foot")
 }
 
+/// Name of an arm or head joint's link frame, `<joint>_link`.
+pub fn joint_link_frame(joint: &str) -> String {
+    format!("{joint}_link")
+}
+
 /// A frame a mass can be attached to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum MassFrame {
+pub enum MassFrame<'a> {
     /// The hip body frame.
     Hip,
     /// DH link frame `link` (1..=6) of a leg.
@@ -127,18 +132,26 @@ pub enum MassFrame {
         /// 1..=6.
         link: usize,
     },
+    /// The link frame of an arm or head joint (whether it exists is the description's to say).
+    JointLink {
+        /// The joint's name.
+        joint: &'a str,
+    },
 }
 
-impl MassFrame {
-    /// Parses `hip` or `<side>_leg_link<i>`.
-    pub fn parse(name: &str) -> Option<Self> {
+impl<'a> MassFrame<'a> {
+    /// Parses `hip`, `<side>_leg_link<i>` or `<joint>_link`.
+    pub fn parse(name: &'a str) -> Option<Self> {
         if name == HIP {
             return Some(MassFrame::Hip);
         }
-        let (side, rest) = name.split_once("_leg_link")?;
-        let side = side.parse().ok()?;
-        let link: usize = rest.parse().ok()?;
-        (1..=6).contains(&link).then_some(MassFrame::LegLink { side, link })
+        if let Some((side, rest)) = name.split_once("_leg_link") {
+            let side = side.parse().ok()?;
+            let link: usize = rest.parse().ok()?;
+            return (1..=6).contains(&link).then_some(MassFrame::LegLink { side, link });
+        }
+        let joint = name.strip_suffix("_link").filter(|j| !j.is_empty())?;
+        Some(MassFrame::JointLink { joint })
     }
 }
 

@@ -32,4 +32,4 @@ pub use error::ModelError;
 pub use frames::Side;
 pub use ik::Solutions;
 pub use num::Num;
-pub use robot::{FootInHipX4, Leg, LegFrames, LegJoints, Robot};
+pub use robot::{ArticulatedJoint, FootInHipX4, Leg, LegFrames, LegJoints, Robot};

@@ -219,6 +219,36 @@ pub struct Robot {
     description: RobotDescription,
     right: Leg,
     left: Leg,
+    articulated: Vec<ArticulatedJoint>,
+}
+
+/// An arm or head joint with a place in the description ([`crate::description::JointLink`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArticulatedJoint {
+    /// The joint's (and servo's) name.
+    pub name: String,
+    /// Its link frame, `<joint>_link`.
+    pub link_frame: String,
+    /// The parent frame: `hip` or an earlier joint's link frame.
+    pub parent: String,
+    /// The joint's origin in the parent frame, metres.
+    pub origin_in_parent_m: Vector3<f64>,
+    /// The unit axis in the parent frame.
+    pub axis: nalgebra::Unit<Vector3<f64>>,
+    /// The neutral angle.
+    pub neutral_rad: f64,
+    /// The link frame in the hip frame with every arm and head joint at neutral.
+    pub hip_from_link_at_neutral: Isometry3<f64>,
+}
+
+impl ArticulatedJoint {
+    /// The link frame in the parent frame at `angle_rad`.
+    pub fn parent_from_link(&self, angle_rad: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::from(self.origin_in_parent_m),
+            UnitQuaternion::from_axis_angle(&self.axis, angle_rad),
+        )
+    }
 }
 
 impl Robot {
@@ -227,7 +257,41 @@ impl Robot {
         description.validate()?;
         let right = Leg::new(Side::Right, &description.legs.right);
         let left = Leg::new(Side::Left, &description.legs.left);
-        Ok(Robot { description, right, left })
+        let mut articulated: Vec<ArticulatedJoint> = Vec::new();
+        for joint in &description.other_joints {
+            let Some(link) = &joint.link else { continue };
+            // Validation put every parent before its children.
+            let hip_from_parent = articulated
+                .iter()
+                .find(|a| a.link_frame == link.parent)
+                .map_or(Isometry3::identity(), |a| a.hip_from_link_at_neutral);
+            let mut a = ArticulatedJoint {
+                name: joint.name.clone(),
+                link_frame: frames::joint_link_frame(&joint.name),
+                parent: link.parent.clone(),
+                origin_in_parent_m: frames::vec3(link.origin_in_parent_m),
+                axis: nalgebra::Unit::new_normalize(frames::vec3(link.axis)),
+                neutral_rad: joint.neutral_rad,
+                hip_from_link_at_neutral: Isometry3::identity(),
+            };
+            a.hip_from_link_at_neutral = hip_from_parent * a.parent_from_link(joint.neutral_rad);
+            articulated.push(a);
+        }
+        Ok(Robot { description, right, left, articulated })
+    }
+
+    /// The arm and head joints that have a place, parents before children.
+    pub fn articulated_joints(&self) -> &[ArticulatedJoint] {
+        &self.articulated
+    }
+
+    /// Where a frame that does not move with the legs sits in the hip frame (arm and head
+    /// links at neutral): the hip itself, or an articulated joint's link frame.
+    pub fn hip_from_upper_frame(&self, frame: &str) -> Option<Isometry3<f64>> {
+        if frame == frames::HIP {
+            return Some(Isometry3::identity());
+        }
+        self.articulated.iter().find(|a| a.link_frame == frame).map(|a| a.hip_from_link_at_neutral)
     }
 
     /// Parses, validates and builds.
@@ -273,7 +337,9 @@ impl Robot {
         for link in &self.description.mass.links {
             let com = frames::vec3(link.com_m);
             let com_in_hip = match MassFrame::parse(&link.frame) {
-                Some(MassFrame::Hip) | None => com,
+                Some(MassFrame::Hip | MassFrame::JointLink { .. }) | None => {
+                    self.hip_from_upper_frame(&link.frame).map_or(com, |f| f.transform_point(&com.into()).coords)
+                }
                 Some(MassFrame::LegLink { side, link }) => {
                     let f = if side == Side::Right { &right_frames } else { &left_frames };
                     f.hip_from_links[link - 1].transform_point(&com.into()).coords

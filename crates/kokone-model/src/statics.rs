@@ -62,7 +62,10 @@ impl Robot {
                         let k = usize::from(side == Side::Left);
                         (world_from_hip * frames[k].hip_from_links[i - 1] * com, link.mass_kg, Some((k, i)))
                     }
-                    Some(MassFrame::Hip) | None => (world_from_hip * com, link.mass_kg, None),
+                    Some(MassFrame::Hip | MassFrame::JointLink { .. }) | None => {
+                        let hip_from_frame = self.hip_from_upper_frame(&link.frame).unwrap_or_else(Isometry3::identity);
+                        (world_from_hip * hip_from_frame * com, link.mass_kg, None)
+                    }
                 }
             })
             .collect();
@@ -273,11 +276,12 @@ fn box_inertia(m: f64, s: [f64; 3]) -> [f64; 3] {
 }
 
 impl Robot {
-    /// The mass properties of `frame` (`hip` or `<side>_leg_link<i>`), `None` if it carries no
-    /// mass. The description gives masses and centres only; the inertias are our estimate, the
-    /// same for the URDF and the simulator: each part of the hip a solid box about its centre
-    /// (the torso 8 × 10 × 12 cm, the others 4 cm cubes) moved to the common centre; a leg link
-    /// a solid box along its DH x of the link's length (at least 2 cm) by 2.5 × 2.5 cm.
+    /// The mass properties of `frame` (`hip`, `<side>_leg_link<i>` or an arm or head joint's
+    /// `<joint>_link`), `None` if it carries no mass. The description gives masses and centres
+    /// only; the inertias are our estimate, the same for the URDF and the simulator: each part of
+    /// the hip or of an arm or head link a solid box about its centre (the torso 8 × 10 × 12 cm,
+    /// the others 4 cm cubes: a servo and its bracket) moved to the common centre; a leg link a
+    /// solid box along its DH x of the link's length (at least 2 cm) by 2.5 × 2.5 cm.
     pub fn frame_mass(&self, frame: &str) -> Option<FrameMass> {
         let parts: Vec<_> = self.description().mass.links.iter().filter(|l| l.frame == frame).collect();
         let mass_kg: f64 = parts.iter().map(|l| l.mass_kg).sum();

@@ -6,8 +6,8 @@
 //! moves (its origin) before it turns (its axis). Each DH step is therefore two URDF joints: the
 //! revolute one, about z, into a link `<side>_leg_link<i>_rotor`; then a fixed one,
 //! `Trans(a, 0, d)·Rot(x, α)`, into `<side>_leg_link<i>`, which is exactly DH frame i. Arm and head
-//! joints have no kinematic model in the description, so the URDF has the hip and the legs;
-//! their masses are in the hip link's inertial.
+//! joints with a place in the description are revolute joints from their parent into
+//! `<joint>_link`, a bar of the description's next joint offset (or a servo-sized box).
 
 use std::fmt::Write;
 
@@ -60,6 +60,41 @@ pub fn urdf(robot: &Robot) -> String {
         inertial(robot, frames::HIP)
     );
     let thickness = 0.015;
+    for joint in robot.articulated_joints() {
+        let spec = d.other_joints.iter().find(|j| j.name == joint.name);
+        let (min_rad, max_rad) = spec.map_or((0.0, 0.0), |j| (j.min_rad, j.max_rad));
+        let _ = writeln!(
+            s,
+            "  <joint name=\"{}\" type=\"revolute\"><parent link=\"{}\"/><child link=\"{}\"/>{}<axis xyz=\"{} {} {}\"/><limit lower=\"{min_rad}\" upper=\"{max_rad}\" effort=\"{}\" velocity=\"{}\"/></joint>",
+            joint.name,
+            joint.parent,
+            joint.link_frame,
+            origin(&Isometry3::translation(
+                joint.origin_in_parent_m.x,
+                joint.origin_in_parent_m.y,
+                joint.origin_in_parent_m.z
+            )),
+            joint.axis.x,
+            joint.axis.y,
+            joint.axis.z,
+            d.servo_model.stall_torque_n_m.unwrap_or(0.4),
+            d.servo_model.speed_rad_per_s
+        );
+        // Drawn as a bar to the next joint of the chain, if any, else from its masses' centre.
+        let next = robot.articulated_joints().iter().find(|c| c.parent == joint.link_frame);
+        let reach = next
+            .map(|c| c.origin_in_parent_m)
+            .or_else(|| robot.frame_mass(&joint.link_frame).map(|m| m.com_m * 2.0))
+            .unwrap_or_else(Vector3::zeros);
+        let size = reach.map(|v| if v.abs() > thickness { v.abs() } else { thickness * 1.5 });
+        let _ = writeln!(
+            s,
+            "  <link name=\"{}\">{}{}</link>",
+            joint.link_frame,
+            box_visual(reach / 2.0, size, "body"),
+            inertial(robot, &joint.link_frame)
+        );
+    }
     for side in Side::BOTH {
         let leg = robot.leg(side);
         let f = leg.frames(&leg.neutral());

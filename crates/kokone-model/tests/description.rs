@@ -89,13 +89,51 @@ fn missing_field_is_named() {
 
 #[test]
 fn duplicate_names_unknown_frames_and_bad_neutral_are_refused() {
-    refused(|v| v["other_joints"][0]["name"] = json!("head_pan"), "\"head_pan\" is used twice");
+    refused(|v| v["other_joints"][3]["name"] = json!("head_pan"), "\"head_pan\" is used twice");
+    refused(|v| v["mass"]["links"][2]["frame"] = json!("tail_link"), "mass.links[2].frame");
     refused(|v| v["mass"]["links"][0]["frame"] = json!("right_leg_link7"), "mass.links[0].frame");
     refused(
         |v| v["legs"]["left"]["joints"][3]["neutral_rad"] = json!(0.5),
         "legs.left.joints[3] (left_knee_pitch).neutral_rad",
     );
     refused(|v| v["foot"]["length_m"] = json!(0.0), "foot.length_m");
+}
+
+#[test]
+fn arm_and_head_links_are_checked() {
+    // A parent that comes later, or does not exist; a zero axis; a link on a leg joint.
+    refused(
+        |v| v["other_joints"][0]["link"]["parent"] = json!("right_elbow_yaw_link"),
+        "other_joints[0] (right_shoulder_pitch).link.parent",
+    );
+    refused(|v| v["other_joints"][8]["link"]["parent"] = json!("neck_link"), "other_joints[8] (head_pan).link.parent");
+    refused(|v| v["other_joints"][9]["link"]["axis"] = json!([0.0, 0.0, 0.0]), "(head_tilt).link.axis");
+    refused(
+        |v| v["legs"]["right"]["joints"][0]["link"] = v["other_joints"][0]["link"].clone(),
+        "legs.right.joints[0] (right_hip_roll).link",
+    );
+}
+
+#[test]
+fn articulated_arms_keep_the_lumped_centre_of_mass() {
+    // The arms hang 5 cm below the shoulders, the head's centre 13.5 cm above the hip: what the
+    // lumped model had, so the planner's statics did not move when the arms got joints.
+    let robot = Robot::kokone();
+    assert_eq!(robot.articulated_joints().len(), 10);
+    let centre = |names: &[&str]| {
+        let d = robot.description();
+        let (mut m, mut c) = (0.0, nalgebra::Vector3::zeros());
+        for l in d.mass.links.iter().filter(|l| names.iter().any(|n| l.frame.starts_with(n))) {
+            let f = robot.hip_from_upper_frame(&l.frame).unwrap();
+            c += f.transform_point(&nalgebra::Point3::from(nalgebra::Vector3::from(l.com_m))).coords * l.mass_kg;
+            m += l.mass_kg;
+        }
+        (m, c / m)
+    };
+    let (m, c) = centre(&["right_shoulder", "right_elbow"]);
+    assert!((m - 0.1).abs() < 1e-12 && (c - nalgebra::Vector3::new(0.0, -0.055, 0.05)).norm() < 1e-12, "{m} {c}");
+    let (m, c) = centre(&["head_"]);
+    assert!((m - 0.1).abs() < 1e-12 && (c - nalgebra::Vector3::new(0.0, 0.0, 0.135)).norm() < 1e-12, "{m} {c}");
 }
 
 #[test]

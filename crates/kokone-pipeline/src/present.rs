@@ -66,7 +66,7 @@ const GREEN: Color = Color { r: 0.1, g: 0.75, b: 0.25, a: 0.6 };
 const BLUE: Color = Color { r: 0.2, g: 0.4, b: 0.9, a: 0.5 };
 
 /// The robot as Foxglove shows it at one pose: `/joint_states`, `/tf` (a chain from `world`
-/// to each foot) and `/scene` (legs, soles, centre of mass, support polygon, foot targets and
+/// to each foot, and the arm and head links) and `/scene` (legs, soles, centre of mass, support polygon, foot targets and
 /// a label), stamped `t` (ns).
 pub fn robot_messages(
     robot: &Robot,
@@ -128,6 +128,11 @@ pub fn robot_messages(
         if let Some((_, a)) = pose.other_joints_rad.iter().find(|(n, _)| *n == j.name) {
             states.push(JointState { name: j.name.clone(), position: *a });
         }
+    }
+    // The arm and head links, at the pose's angles (neutral where it names none).
+    for a in robot.articulated_joints() {
+        let angle = pose.other_joints_rad.iter().find(|(n, _)| *n == a.name).map_or(a.neutral_rad, |(_, q)| *q);
+        transforms.push(transform(time, &a.parent, &a.link_frame, &a.parent_from_link(angle)));
     }
     let joint_states = JointStates { timestamp: time, joints: states };
     let tf = FrameTransforms { transforms };

@@ -2,11 +2,13 @@
 //! on a floor, each joint driven by a hobby-servo model that follows the pulse the SSC-32 board
 //! outputs at that instant, so a simulation is driven by the bytes on the wire, like the robot.
 //!
-//! - [`Sim`] is the physics: the hip body (pelvis, torso, head and arms lumped at their masses,
-//!   as the description's mass model does) as the free root, six links per leg from the DH
-//!   model, revolute joints at the DH axes, soles as boxes of the description's size, shins as
-//!   capsules, the torso as a box. Contacts: soles with the floor and with each other, shins with
-//!   each other, torso and shins with the floor. Fixed time step, no threads: deterministic.
+//! - [`Sim`] is the physics: the hip body (pelvis and torso) as the free root, six links per leg
+//!   from the DH model with revolute joints at the DH axes, and the arm and head joints the
+//!   description places (2 shoulder and 2 elbow joints per arm, pan and tilt) as links with
+//!   their masses, each joint a servo; soles as boxes of the description's size, shins and
+//!   forearms as capsules, the torso as a box. Contacts: soles with the floor and with each
+//!   other, shins with each other, torso, shins and forearms with the floor. Fixed time step, no
+//!   threads: deterministic.
 //! - [`ServoModel`] is the servo (stall torque, no-load speed, compliance, deadband, damping,
 //!   rotor inertia), [`SimOptions`] the rest (friction, a mass scale, an initial tilt).
 //! - [`SimPort`] is an SSC-32 port: the board model on a virtual clock with the physics stepped
@@ -141,6 +143,30 @@ struct SimJoint {
     neutral_rad: f64,
 }
 
+/// Where an arm or the head hangs from the hip: the root of the chain's own multibody, held on
+/// the hip's path each step (a heavy body whose velocity is set, gravity on it cancelled). The
+/// hip carries the chain's mass as if the chain were rigid in its present pose (its inertia and
+/// weight are the hip's, implicitly: a chain of 0.1 kg pushing back explicitly on a 0.45 kg hip
+/// was unstable), and the chain's own motion — its momentum beyond that rigid carry — pushes
+/// back on the hip one step later.
+#[derive(Debug, Clone)]
+struct Mount {
+    body: RigidBodyHandle,
+    hip_from_mount: Isometry3<f64>,
+    /// The chain's links.
+    chain: Vec<RigidBodyHandle>,
+    /// The chain's momentum and angular momentum (about the world origin) beyond what it would
+    /// have moving rigidly with the hip, after the last step.
+    relative_momentum: (Vector3<f64>, Vector3<f64>),
+    /// Its change over the last step ÷ the step: the force and torque (about the world origin)
+    /// the chain's own motion took from the hip.
+    pull: (Vector3<f64>, Vector3<f64>),
+}
+
+/// A mount's mass and inertia: enough that the chain's pull does not move it within a step.
+const MOUNT_MASS_KG: f64 = 1000.0;
+const MOUNT_INERTIA_KG_M2: f64 = 10.0;
+
 /// The physics world of one robot.
 pub struct Sim {
     bodies: RigidBodySet,
@@ -156,12 +182,16 @@ pub struct Sim {
     parameters: IntegrationParameters,
     options: SimOptions,
     hip: RigidBodyHandle,
-    /// Right leg 0..6, left leg 6..12, hip to ankle.
+    /// Right leg 0..6, left leg 6..12, hip to ankle; then the articulated arm and head joints in
+    /// the description's order.
     joints: Vec<SimJoint>,
     soles: [ColliderHandle; 2],
     floor: ColliderHandle,
-    commanded_rad: [f64; 2 * LEG_JOINTS],
-    torque_n_m: [f64; 2 * LEG_JOINTS],
+    mounts: Vec<Mount>,
+    /// The hip's own mass properties (its body also carries the mounted chains').
+    hip_mass: MassProperties,
+    commanded_rad: Vec<f64>,
+    torque_n_m: Vec<f64>,
     time_s: f64,
     sole_half_m: [f64; 3],
 }
@@ -185,10 +215,21 @@ fn v(x: &Vector3<f64>) -> Vector {
 }
 
 impl Sim {
-    #[allow(clippy::needless_range_loop, reason = "i indexes the DH rows, joints, frames and neutral angles alike")]
     /// The robot standing in its neutral stance on the floor (tilted by
-    /// [`SimOptions::initial_pitch_rad`]), every servo holding its neutral angle.
+    /// [`SimOptions::initial_pitch_rad`]), every servo holding its neutral angle; the arms and
+    /// the head hang from mounts (`Mount`).
     pub fn new(robot: &Robot, options: SimOptions) -> Result<Sim, SimError> {
+        Self::build(robot, options, true)
+    }
+
+    /// The same robot as one multibody of every joint: the reference the mounts are tested
+    /// against (tests/sanity.rs), twice as slow.
+    pub fn with_one_multibody(robot: &Robot, options: SimOptions) -> Result<Sim, SimError> {
+        Self::build(robot, options, false)
+    }
+
+    #[allow(clippy::needless_range_loop, reason = "i indexes the DH rows, joints, frames and neutral angles alike")]
+    fn build(robot: &Robot, options: SimOptions, mounted: bool) -> Result<Sim, SimError> {
         options.validate()?;
         let description = robot.description();
         let foot = &description.foot;
@@ -237,6 +278,37 @@ impl Sim {
                 .additional_mass_properties(hip_mass)
                 .can_sleep(false),
         );
+        let mut link_bodies: Vec<(String, RigidBodyHandle)> = vec![(kokone_model::frames::HIP.into(), hip)];
+        // Each arm and the head hang from a mount, the root of the chain's own multibody
+        // (`Mount`). One multibody of the legs' 18 and these 10 degrees of freedom costs 1.8
+        // times as much per step (rapier's mass matrix grows with the square of them); hung by
+        // impulse joints, or from a mount by a fixed impulse joint, the servos' reaction did not
+        // reach the torso right (a 0.2 rad shoulder move tipped the robot 38°).
+        let mut mounts = Vec::new();
+        for a in robot.articulated_joints().iter().filter(|a| mounted && a.parent == kokone_model::frames::HIP) {
+            let hip_from_mount =
+                Isometry3::translation(a.origin_in_parent_m.x, a.origin_in_parent_m.y, a.origin_in_parent_m.z);
+            // A heavy body held on the hip's path by its velocity, gravity on it cancelled: as a
+            // kinematic root, rapier 0.36 integrates such a chain's joints twice per step.
+            let body = bodies.insert(
+                RigidBodyBuilder::dynamic()
+                    .pose(pose(&(world_from_hip * hip_from_mount)))
+                    .additional_mass_properties(MassProperties::new(
+                        Vector::ZERO,
+                        MOUNT_MASS_KG,
+                        Vector::new(MOUNT_INERTIA_KG_M2, MOUNT_INERTIA_KG_M2, MOUNT_INERTIA_KG_M2),
+                    ))
+                    .can_sleep(false),
+            );
+            link_bodies.push((format!("mount of {}", a.name), body));
+            mounts.push(Mount {
+                body,
+                hip_from_mount,
+                chain: Vec::new(),
+                relative_momentum: (Vector3::zeros(), Vector3::zeros()),
+                pull: (Vector3::zeros(), Vector3::zeros()),
+            });
+        }
         colliders.insert_with_parent(
             ColliderBuilder::cuboid(0.04, 0.05, 0.06)
                 .translation(Vector::new(0.0, 0.0, 0.075))
@@ -318,6 +390,72 @@ impl Sim {
                 world_from_parent_frame = world_from_link;
             }
         }
+        // Arms and head: each joint turns about its axis at its origin in the parent frame; the
+        // revolute joint's frame has its x on that axis, and both bodies agree at neutral.
+        for a in robot.articulated_joints() {
+            let world_from_link = world_from_hip * a.hip_from_link_at_neutral;
+            let link_mass = mass_of(&a.link_frame)?;
+            let mount = format!("mount of {}", a.name);
+            let parent = link_bodies
+                .iter()
+                .find(|(name, _)| *name == mount)
+                .or_else(|| link_bodies.iter().find(|(name, _)| *name == a.parent))
+                .map(|&(_, h)| h)
+                .ok_or_else(|| SimError::Robot { problem: format!("{} hangs from unknown {}", a.name, a.parent) })?;
+            let body = bodies.insert(
+                RigidBodyBuilder::dynamic()
+                    .pose(pose(&world_from_link))
+                    .additional_mass_properties(link_mass)
+                    .can_sleep(false),
+            );
+            let x_to_axis = UnitQuaternion::rotation_between(&Vector3::x(), &a.axis)
+                .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI));
+            let link_from_joint = Isometry3::from_parts(Translation3::identity(), x_to_axis);
+            let world_from_joint = world_from_link * link_from_joint;
+            let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
+                .local_frame1(pose(&(iso(bodies[parent].position()).inverse() * world_from_joint)))
+                .local_frame2(pose(&link_from_joint))
+                .contacts_enabled(false)
+                .build();
+            let handle = multibody_joints
+                .insert(parent, body, joint, true)
+                .ok_or_else(|| SimError::Robot { problem: format!("{} cannot join the body", a.link_frame) })?;
+            joints.push(SimJoint {
+                name: a.name.clone(),
+                body,
+                parent,
+                axis_in_body: a.axis.into_inner(),
+                joint: handle,
+                neutral_rad: a.neutral_rad,
+            });
+            // A chain's last link (a forearm) touches the floor as a capsule to twice its centre.
+            let last = !robot.articulated_joints().iter().any(|c| c.parent == a.link_frame);
+            let reach = robot.frame_mass(&a.link_frame).map_or(Vector3::zeros(), |m| m.com_m * 2.0);
+            if last && reach.norm() > 0.02 {
+                let half = reach.norm() / 2.0;
+                let along =
+                    UnitQuaternion::rotation_between(&Vector3::z(), &reach).unwrap_or_else(UnitQuaternion::identity);
+                colliders.insert_with_parent(
+                    ColliderBuilder::capsule_z((half - 0.01).max(0.001), 0.01)
+                        .position(pose(&Isometry3::from_parts(Translation3::from(reach / 2.0), along)))
+                        .density(0.0)
+                        .collision_groups(groups(TORSO, FLOOR)),
+                    body,
+                    &mut bodies,
+                );
+            }
+            link_bodies.push((a.link_frame.clone(), body));
+            // The chain this link belongs to: its mount's, found through its parent.
+            if let Some(m) = mounts.iter_mut().find(|m| m.body == parent || m.chain.contains(&parent)) {
+                m.chain.push(body);
+            }
+        }
+        let commanded_rad = joints
+            .iter()
+            .enumerate()
+            .map(|(i, j)| if i < 2 * LEG_JOINTS { neutral[i / LEG_JOINTS][i % LEG_JOINTS] } else { j.neutral_rad })
+            .collect();
+        let torque_n_m = vec![0.0; joints.len()];
         let mut sim = Sim {
             bodies,
             colliders,
@@ -336,11 +474,13 @@ impl Sim {
             },
             options,
             hip,
-            commanded_rad: std::array::from_fn(|j| neutral[j / LEG_JOINTS][j % LEG_JOINTS]),
+            commanded_rad,
             joints,
             soles: [soles[0], soles[1]],
             floor,
-            torque_n_m: [0.0; 2 * LEG_JOINTS],
+            mounts,
+            hip_mass,
+            torque_n_m,
             time_s: 0.0,
             sole_half_m,
         };
@@ -362,7 +502,7 @@ impl Sim {
         &self.options
     }
 
-    /// The joint names, right leg then left, hip to ankle.
+    /// The joint names, right leg then left, hip to ankle, then the arm and head joints.
     pub fn joint_names(&self) -> Vec<&str> {
         self.joints.iter().map(|j| j.name.as_str()).collect()
     }
@@ -378,9 +518,10 @@ impl Sim {
         }
     }
 
-    /// Every joint's measured angle (the description's convention), right leg then left.
-    pub fn joint_angles_rad(&self) -> [f64; 2 * LEG_JOINTS] {
-        std::array::from_fn(|i| self.joint_coordinate(i).0 + self.joints[i].neutral_rad)
+    /// Every joint's measured angle (the description's convention), in
+    /// [`joint_names`](Self::joint_names)' order.
+    pub fn joint_angles_rad(&self) -> Vec<f64> {
+        (0..self.joints.len()).map(|i| self.joint_coordinate(i).0 + self.joints[i].neutral_rad).collect()
     }
 
     /// Joint `i`'s coordinate from its zero (the neutral angle) and its speed.
@@ -409,17 +550,23 @@ impl Sim {
         // on the body it hangs from. The same formulation as the MuJoCo cross-check's actuators
         // (tools/check_sim_mujoco.py); in the deadband only the damping acts.
         self.bodies[self.hip].reset_torques(true);
+        self.bodies[self.hip].reset_forces(true);
         for j in &self.joints {
             self.bodies[j.body].reset_torques(true);
         }
+        self.move_mounts();
         for (i, j) in self.joints.iter().enumerate() {
             let axis = iso(self.bodies[j.body].position()).rotation * j.axis_in_body * self.torque_n_m[i];
             let torque = Vector::new(axis.x, axis.y, axis.z);
             self.bodies[j.body].add_torque(torque, true);
-            self.bodies[j.parent].add_torque(-torque, true);
+            // On a mount the reaction reaches the hip through the chain's momentum (`Mount`).
+            if !self.is_mount(j.parent) {
+                self.bodies[j.parent].add_torque(-torque, true);
+            }
         }
-        if self.time_s == 0.0 {
-            // Rotor inertia and damping once the multibody has its degrees of freedom.
+        if self.time_s < 1.5 * self.options.dt_s {
+            // Rotor inertia and damping once the multibodies have their degrees of freedom: the
+            // first step makes the mounted chains' roots kinematic, which resizes their vectors.
             self.set_armature();
         }
         self.pipeline.step(
@@ -437,7 +584,93 @@ impl Sim {
             &(),
             &(),
         );
+        self.weigh_mounts();
         self.time_s += self.options.dt_s;
+    }
+
+    /// Whether `body` is a mount (not part of the robot's mass).
+    pub(crate) fn is_mount(&self, body: RigidBodyHandle) -> bool {
+        self.mounts.iter().any(|m| m.body == body)
+    }
+
+    /// Before a step: each mount to where the hip will be at its end (the hip's pose moved by
+    /// its velocity), and the chains' pull of the last step on the hip.
+    fn move_mounts(&mut self) {
+        let dt = self.options.dt_s;
+        let hip = &self.bodies[self.hip];
+        let (v, w) = (hip.linvel(), hip.angvel());
+        let now = iso(hip.position());
+        let next = Isometry3::from_parts(
+            Translation3::from(now.translation.vector + Vector3::new(v.x, v.y, v.z) * dt),
+            UnitQuaternion::from_scaled_axis(Vector3::new(w.x, w.y, w.z) * dt) * now.rotation,
+        );
+        let hip_com = {
+            let c = hip.center_of_mass();
+            Vector3::new(c.x, c.y, c.z)
+        };
+        let (force, torque) = self.mounts.iter().fold((Vector3::zeros(), Vector3::zeros()), |(f, t), m| {
+            let (f_on_chain, t_on_chain) = m.pull;
+            (f - f_on_chain, t - t_on_chain)
+        });
+        if !self.mounts.is_empty() {
+            // A wrench about the world origin, as a force at the hip's centre and a torque.
+            let t = torque - hip_com.cross(&force);
+            // The hip carries the chains as they are now, rigidly.
+            let hip_from_world = now.inverse();
+            let mut carried = self.hip_mass;
+            for h in self.mounts.iter().flat_map(|m| &m.chain) {
+                let b = &self.bodies[*h];
+                carried += b.mass_properties().local_mprops.transform_by(&pose(&(hip_from_world * iso(b.position()))));
+            }
+            let hip = &mut self.bodies[self.hip];
+            hip.set_additional_mass_properties(carried, true);
+            hip.add_force(Vector::new(force.x, force.y, force.z), true);
+            hip.add_torque(Vector::new(t.x, t.y, t.z), true);
+        }
+        for m in &self.mounts {
+            let at = iso(self.bodies[m.body].position());
+            let to = next * m.hip_from_mount;
+            let v = (to.translation.vector - at.translation.vector) / dt;
+            let w = (to.rotation * at.rotation.inverse()).scaled_axis() / dt;
+            let body = &mut self.bodies[m.body];
+            body.reset_forces(true);
+            body.reset_torques(true);
+            body.add_force(Vector::new(0.0, 0.0, 9.81 * body.mass()), true);
+            if let Some(velocity) = self.multibody_joints.rigid_body_link(m.body).copied().and_then(|link| {
+                self.multibody_joints.get_multibody_mut(link.multibody).map(|mb| mb.generalized_velocity_mut())
+            }) {
+                let mut velocity = velocity;
+                for (k, x) in [v.x, v.y, v.z, w.x, w.y, w.z].into_iter().enumerate() {
+                    velocity[k] = x;
+                }
+            }
+        }
+    }
+
+    /// After a step: what each mount gave its chain during it (the change of the chain's
+    /// momentum less its weight), for the hip to take in the next step.
+    fn weigh_mounts(&mut self) {
+        let dt = self.options.dt_s;
+        let na = |v: Vector| Vector3::new(v.x, v.y, v.z);
+        for k in 0..self.mounts.len() {
+            // Relative to the mount's motion: what carried the chain during the step.
+            let mount = &self.bodies[self.mounts[k].body];
+            let (hip_com, hip_v, hip_w) = (na(mount.center_of_mass()), na(mount.linvel()), na(mount.angvel()));
+            let (mut p, mut l) = (Vector3::zeros(), Vector3::zeros());
+            for &h in &self.mounts[k].chain {
+                let b = &self.bodies[h];
+                let (c, v, w) = (na(b.center_of_mass()), na(b.linvel()), na(b.angvel()));
+                let inertia = b.mass_properties().effective_angular_inertia();
+                // Its velocity beyond the hip's rigid motion at its centre.
+                let (dv, dw) = (v - hip_v - hip_w.cross(&(c - hip_com)), w - hip_w);
+                p += dv * b.mass();
+                l += c.cross(&(dv * b.mass())) + na(inertia * Vector::new(dw.x, dw.y, dw.z));
+            }
+            let m = &mut self.mounts[k];
+            let (p0, l0) = m.relative_momentum;
+            m.pull = ((p - p0) / dt, (l - l0) / dt);
+            m.relative_momentum = (p, l);
+        }
     }
 
     /// Rotor inertia (armature) on each servo's degree of freedom, and no damping but the
@@ -446,12 +679,11 @@ impl Sim {
     /// rotation a drag that would hold back the whole robot's rocking.
     fn set_armature(&mut self) {
         let armature = self.options.servo.rotor_inertia_kg_m2;
-        // The whole robot is one multibody: every joint's handle reaches it.
-        if let Some((mb, _)) = self.joints.first().and_then(|j| self.multibody_joints.get_mut(j.joint)) {
-            mb.damping_mut().fill(0.0);
-        }
+        // The legs are one multibody, each arm and the head another: each joint's handle reaches
+        // its own (zeroing one twice is harmless).
         for joint in &self.joints {
             if let Some((mb, link_id)) = self.multibody_joints.get_mut(joint.joint) {
+                mb.damping_mut().fill(0.0);
                 let Some(link) = mb.link(link_id) else { continue };
                 let (start, n) = (link.assembly_id(), link.joint().ndofs());
                 let dofs = mb.armature_mut();

@@ -67,9 +67,15 @@ impl SimPort {
         if servos.len() != simulated.len() {
             return Err(SimError::Robot {
                 problem: format!(
-                    "the calibration drives {} of the {} leg joints; every leg joint needs a servo",
+                    "the calibration drives {} of the {} simulated joints; give every one of {} a servo channel",
                     servos.len(),
-                    simulated.len()
+                    simulated.len(),
+                    simulated
+                        .iter()
+                        .filter(|j| !calibration.servos().iter().any(|s| s.joint == **j))
+                        .copied()
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ),
             });
         }
@@ -147,7 +153,8 @@ impl SimPort {
         self.states += 1;
     }
 
-    /// `/sim/tf`: world → sim/hip → each leg's chain → sim/<side>_foot, from the measured angles.
+    /// `/sim/tf`: world → sim/hip → each leg's chain → sim/<side>_foot, and the arm and head
+    /// links, from the measured angles.
     fn transforms(&self, state: &SimState, at: Duration) -> FrameTransforms {
         let time = Time::from_nanos(u64::try_from(at.as_nanos()).unwrap_or(u64::MAX));
         let prefixed = |name: &str| format!("sim/{name}");
@@ -184,6 +191,11 @@ impl SimPort {
                 prefixed(&frames::foot_frame(side)),
                 &(parent.inverse() * f.hip_from_foot),
             ));
+        }
+        for a in self.robot.articulated_joints() {
+            let angle =
+                state.joint_names.iter().position(|n| *n == a.name).map_or(a.neutral_rad, |i| state.measured_rad[i]);
+            transforms.push(transform(prefixed(&a.parent), prefixed(&a.link_frame), &a.parent_from_link(angle)));
         }
         FrameTransforms { transforms }
     }

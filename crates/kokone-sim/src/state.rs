@@ -19,7 +19,7 @@ pub struct SimState {
     pub hip_orientation_xyzw: [f64; 4],
     /// Angle of the hip's z axis from the vertical, radians.
     pub tilt_rad: f64,
-    /// The joints, right leg then left, hip to ankle.
+    /// The joints, right leg then left, hip to ankle, then the arm and head joints.
     pub joint_names: Vec<String>,
     /// Measured joint angles, radians.
     pub measured_rad: Vec<f64>,
@@ -88,9 +88,22 @@ impl Sim {
         let (contacts, cop, force, body_on_floor, soles_touch) = self.contacts();
         let mut com = Vector3::zeros();
         let mut mass = 0.0;
-        for (_, body) in self.bodies.iter() {
-            let m = body.mass();
-            com += Vector3::new(body.center_of_mass().x, body.center_of_mass().y, body.center_of_mass().z) * m;
+        for (handle, body) in self.bodies.iter() {
+            if self.is_mount(handle) {
+                continue;
+            }
+            // The hip's body also carries the mounted chains (`Mount`): its own mass here.
+            let (m, c) = if handle == self.hip {
+                (
+                    self.hip_mass.mass(),
+                    world_from_hip
+                        * Point3::new(self.hip_mass.local_com.x, self.hip_mass.local_com.y, self.hip_mass.local_com.z),
+                )
+            } else {
+                let c = body.center_of_mass();
+                (body.mass(), Point3::new(c.x, c.y, c.z))
+            };
+            com += c.coords * m;
             mass += m;
         }
         let com = if mass > 0.0 { com / mass } else { com };
@@ -107,9 +120,9 @@ impl Sim {
             hip_orientation_xyzw: [q.x, q.y, q.z, q.w].map(round),
             tilt_rad: round(tilt_rad),
             joint_names: self.joints.iter().map(|j| j.name.clone()).collect(),
-            measured_rad: self.joint_angles_rad().map(round).to_vec(),
-            commanded_rad: self.commanded_rad.map(round).to_vec(),
-            torque_n_m: self.torque_n_m.map(round).to_vec(),
+            measured_rad: self.joint_angles_rad().into_iter().map(round).collect(),
+            commanded_rad: self.commanded_rad.iter().copied().map(round).collect(),
+            torque_n_m: self.torque_n_m.iter().copied().map(round).collect(),
             torque_ratio: self.torque_n_m.iter().map(|t| round(t.abs() / stall)).collect(),
             sole_contact: contacts,
             soles_touch,

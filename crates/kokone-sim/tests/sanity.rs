@@ -68,7 +68,7 @@ fn droop_compensation_brings_the_joints_to_the_plan() {
         let steps = (1.0 / sim.options().dt_s) as usize;
         for n in 1..=steps {
             let u = n as f64 / steps as f64;
-            for (i, name) in names.iter().enumerate() {
+            for (i, name) in names.iter().enumerate().take(12) {
                 sim.command(name, start[i] + u * (command[i / 6][i % 6] - start[i]));
             }
             sim.step();
@@ -95,4 +95,39 @@ fn the_servo_comes_from_the_robot_description() {
     let missing = kokone_model::description::ServoModel { full_torque_error_rad: None, ..servo };
     let e = kokone_sim::ServoModel::from_description(&missing).unwrap_err();
     assert!(e.to_string().contains("servo_model.full_torque_error_rad"), "{e}");
+}
+
+/// The arms and head hang from mounts (their own multibodies, their reaction passed to the hip)
+/// for speed; the whole robot as one multibody is the reference. Each arm or head joint thrown
+/// 0.6 rad at full servo speed rocks the standing robot alike in both (measured: largest tilts
+/// within 0.04°, hips within 2.5 mm, joints within 0.013 rad; a fixed impulse joint to a mount
+/// instead gave 38° from a 0.2 rad shoulder move, and the mounts' weight without their motion
+/// 4.5° for 5.9° on recordings/targets/arms-and-head.json).
+#[test]
+fn mounted_arms_and_head_move_the_robot_as_one_multibody_does() {
+    let robot = Robot::kokone();
+    for joint in ["right_shoulder_pitch", "left_shoulder_roll", "right_elbow_pitch", "head_pan", "head_tilt"] {
+        let run = |mut sim: Sim| {
+            assert!(sim.command(joint, 0.6), "{joint} is simulated");
+            let mut max_tilt = 0.0f64;
+            // 3 s: the stance's own slow settling (to ~1.2°, tests above) is over in both.
+            for _ in 0..600 {
+                sim.step();
+                max_tilt = max_tilt.max(sim.state().tilt_rad);
+            }
+            let s = sim.state();
+            (max_tilt.to_degrees(), s.hip_position_m, s.measured_rad)
+        };
+        let (tilt, hip, q) = run(Sim::new(&robot, SimOptions::default()).unwrap());
+        let (tilt_ref, hip_ref, q_ref) = run(Sim::with_one_multibody(&robot, SimOptions::default()).unwrap());
+        let hip_gap_m = (0..3).map(|k| (hip[k] - hip_ref[k]).abs()).fold(0.0, f64::max);
+        let joint_gap_rad = q.iter().zip(&q_ref).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(
+            (tilt - tilt_ref).abs() < 0.3,
+            "{joint}: largest tilt {tilt:.2}° mounted, {tilt_ref:.2}° one multibody"
+        );
+        // The robot rocks on its soles by ±3 mm after a throw; where it ends agrees to 3 mm.
+        assert!(hip_gap_m < 3e-3, "{joint}: hip {hip:?} mounted, {hip_ref:?} one multibody");
+        assert!(joint_gap_rad < 0.02, "{joint}: joints differ by {joint_gap_rad} rad");
+    }
 }

@@ -76,7 +76,7 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
     },
-    /// Write a URDF of the robot's legs (links named like /tf, joints like /joint_states).
+    /// Write a URDF of the robot: legs, arms and head (links named like /tf, joints like /joint_states).
     Urdf {
         /// Write to this file instead of stdout.
         #[arg(long, value_name = "FILE")]
