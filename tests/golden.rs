@@ -9,6 +9,8 @@ use std::process::Command;
 const GOLDEN: &[(&str, &[&str], i32)] = &[
     ("walk-ga-seed1.mcap", &["walk", "--cycles", "1", "--seed", "1"], 0),
     ("walk-analytic.mcap", &["walk", "--solver", "analytic"], 0),
+    // The dynamic walk (ZMP preview control), 4 steps, streamed one frame per 20 ms tick.
+    ("walk-zmp.mcap", &["walk", "--gait", "zmp", "--steps", "4", "--solver", "analytic"], 0),
     (
         "thesis-example-3.mcap",
         &["run", "--allow-unstable", "--targets", "@targets/thesis-example-3.json", "--seed", "3"],

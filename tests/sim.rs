@@ -123,7 +123,7 @@ fn plot_and_rerun_export_show_the_simulated_robot() {
     let run = kokone(&["plot", &fall, "--out", dir.to_str().unwrap()]);
     assert_eq!(run.status.code(), Some(0), "{}", String::from_utf8_lossy(&run.stderr));
     let svg = std::fs::read_to_string(dir.join("simulated.svg")).unwrap();
-    assert!(svg.contains("FELL at 1.74 s"), "the verdict is the picture's title");
+    assert!(svg.contains("FELL at 1.71 s"), "the verdict is the picture's title");
     let rrd = dir.join("fall.rrd");
     let run = kokone(&["export", "rerun", &fall, rrd.to_str().unwrap()]);
     let stdout = String::from_utf8_lossy(&run.stdout);
@@ -132,5 +132,59 @@ fn plot_and_rerun_export_show_the_simulated_robot() {
     let path = std::path::Path::new(&fall);
     let simulated: usize = ["/sim/state", "/sim/tf", "/sim/verdict"].iter().map(|t| messages(path, t).len()).sum();
     assert!(simulated > 600 && exported > simulated, "every /sim/* message is exported: {stdout}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_dynamic_walk_streams_a_frame_per_tick_and_stands_in_the_simulator() {
+    let dir = scratch("sim-zmp");
+    let out = dir.join("zmp.mcap");
+    let run = kokone(&[
+        "walk",
+        "--gait",
+        "zmp",
+        "--steps",
+        "6",
+        "--solver",
+        "analytic",
+        "--sim",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(run.status.code(), Some(0), "{}", String::from_utf8_lossy(&run.stderr));
+    let verdict = &messages(&out, "/sim/verdict")[0].1;
+    assert_eq!(verdict["fell"], false, "{verdict}");
+    let travel = verdict["hip_travel_m"][0].as_f64().unwrap();
+    let planned = verdict["planned_hip_travel_m"][0].as_f64().unwrap();
+    assert!(planned > 0.06 && (travel - planned).abs() < 0.03, "hip travel {travel} m, planned {planned} m");
+    // One frame per 20 ms tick after the start frame and the 1 s lowering, each with T20; the
+    // board is asked (Q) only at the start and after the last.
+    let commands = messages(&out, "/ssc32/command");
+    let ticks = commands.iter().filter(|(_, c)| c["time_ms"] == 20).count();
+    assert_eq!(ticks + 2, commands.len());
+    let queries = messages(&out, "/ssc32/tx").iter().filter(|(_, m)| m["text"] == "Q\\r").count();
+    assert!(queries <= 4, "{queries} Q queries");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_dynamic_walk_too_fast_for_the_servos_is_refused_before_anything_is_sent() {
+    let dir = scratch("sim-zmp-fast");
+    let out = dir.join("fast.mcap");
+    let run = kokone(&[
+        "walk",
+        "--gait",
+        "zmp",
+        "--speed-m-s",
+        "0.1",
+        "--solver",
+        "analytic",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(run.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("servo right_knee_pitch would turn at") && stderr.contains("rated 375°/s"), "{stderr}");
+    assert!(!out.exists(), "nothing recorded, nothing sent");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -37,7 +37,8 @@ bash tools/check_rrd.sh "$kokone" "$scratch/walk.mcap"
 bash tools/check_keyboard.sh "$kokone" recordings/walk-analytic.mcap
 for golden in recordings/*.mcap; do bash tools/check_recover.sh "$kokone" "$golden"; done
 # The simulator against MuJoCo: the sanity cases (the stance held, tilted 5° and 20° at the start,
-# one foot, the thesis' examples 3 and 4) and the golden walks replayed into the simulator.
+# one foot, the thesis' examples 3 and 4, the arms and head swung), the golden walks replayed
+# into the simulator, and the dynamic walk.
 stance=recordings/targets/stance-10s.json
 "$kokone" run --sim --solver analytic --targets "$stance" --out "$scratch/sim-stance.mcap" > /dev/null
 "$kokone" run --sim --solver analytic --targets "$stance" --sim-pitch-deg 5 --out "$scratch/sim-tilt5.mcap" > /dev/null
@@ -46,6 +47,8 @@ stance=recordings/targets/stance-10s.json
 for walk in walk-analytic walk-ga-seed1; do
   "$kokone" replay "recordings/$walk.mcap" --sim --out "$scratch/sim-$walk.mcap" > /dev/null
 done
+# The dynamic walk (20 steps at 5 cm/s, a frame every 20 ms) in both engines.
+"$kokone" walk --gait zmp --solver analytic --sim --out "$scratch/sim-zmp.mcap" > /dev/null
 python3 tools/check_sim_mujoco.py "$scratch"/sim-*.mcap recordings/sim-*.mcap
 # The ZMP preview controller against scipy's Riccati solver.
 python3 tools/check_preview.py "$kokone"

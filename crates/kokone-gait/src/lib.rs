@@ -8,8 +8,9 @@
 //! polygon (the sole of the standing foot, or the convex hull of both soles) and the margin — the
 //! signed distance from the projection to the polygon's edge, positive inside.
 //!
-//! For a dynamic walk (in progress): [`footsteps`] (footsteps and the ZMP reference) and
-//! [`preview`] (ZMP preview control on the cart-table model).
+//! The dynamic walk: [`footsteps`] (footsteps, the ZMP reference, swing feet), [`preview`] (ZMP
+//! preview control on the cart-table model) and [`zmp`] (the walk: a pose per control tick,
+//! the hip placed under the previewed centre of mass, the multibody ZMP checked).
 //!
 //! Everything here is pure: no files, clock or output.
 
@@ -23,6 +24,7 @@ pub mod stability;
 pub mod stiffness;
 pub mod targets;
 pub mod walk;
+pub mod zmp;
 
 pub use clearance::{Clearance, clearance};
 pub use kokone_model::frames::Support;
@@ -30,6 +32,7 @@ pub use stability::{Stability, assess};
 pub use stiffness::{StanceLimit, check_stance_stiffness, stance_limit};
 pub use targets::{Keyframe, TargetsFile, plan_keyframes};
 pub use walk::{WalkParams, plan_walk};
+pub use zmp::{ZmpTick, ZmpWalk, ZmpWalkParams, plan_zmp_walk};
 
 /// One pose of a plan.
 #[derive(Debug, Clone, PartialEq)]
@@ -186,6 +189,22 @@ pub enum GaitError {
     Targets {
         /// What is wrong, naming the keyframe and field.
         message: String,
+    },
+    /// A joint would turn faster than its servo between two control ticks.
+    #[error(
+        "pose {pose}: servo {joint} would turn at {:.0}°/s, faster than its rated {:.0}°/s; slow the walk (speed, step time) or lift the feet less",
+        speed_rad_s.to_degrees(),
+        limit_rad_s.to_degrees()
+    )]
+    TooFast {
+        /// Pose index.
+        pose: u32,
+        /// The joint.
+        joint: String,
+        /// The speed it would need.
+        speed_rad_s: f64,
+        /// Its servo's rated speed.
+        limit_rad_s: f64,
     },
     /// No foot is on the ground.
     #[error("pose {pose} ({phase}): neither foot is on the ground (z ≤ {:.1} mm); keep one foot down", targets::GROUND_TOLERANCE_M * 1000.0)]

@@ -77,6 +77,10 @@ pub struct SessionConfig {
     pub droop_compensation: bool,
     /// Board moves per pose ([`ease`]); 1: one linear move per pose (the thesis' way).
     pub ease_steps: u32,
+    /// Stream the plan: one board move per pose, each sent at its time without asking the board
+    /// whether the last has ended (a dynamic walk's control ticks); the board is asked once, at
+    /// the end. Each frame must fit the serial line within its move time.
+    pub stream: bool,
 }
 
 /// The fraction of a move done after step `k` of `steps` along the cosine profile
@@ -100,6 +104,7 @@ impl Default for SessionConfig {
             base_time_ns: 0,
             flush_interval: Duration::from_millis(100),
             droop_compensation: false,
+            stream: false,
             ease_steps: 1,
         }
     }
@@ -170,6 +175,20 @@ pub enum PipelineError {
         pose: u32,
         /// Why.
         error: kokone_ga::GaError,
+    },
+    /// A streamed frame takes longer on the serial line than its move.
+    #[error(
+        "pose {pose}: its frame is {bytes} bytes, {line_ms:.1} ms on the 115200-baud line, longer than its {period_ms:.1} ms move: the line cannot keep up (lengthen the control period or command fewer servos)"
+    )]
+    SerialBudget {
+        /// Pose index.
+        pose: u32,
+        /// The frame's length.
+        bytes: usize,
+        /// Its time on the line, ms.
+        line_ms: f64,
+        /// The move's time, ms.
+        period_ms: f64,
     },
     /// The GA did not converge and unconverged frames are not sent.
     #[error(

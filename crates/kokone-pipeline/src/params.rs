@@ -6,7 +6,7 @@
 //! sorts them), so that recordings made before these types existed read and diff the same.
 
 use kokone_ga::GaOptions;
-use kokone_gait::{TargetsFile, WalkParams};
+use kokone_gait::{TargetsFile, WalkParams, ZmpWalkParams};
 use kokone_log::{Message, Topic};
 use serde::{Deserialize, Serialize};
 
@@ -20,6 +20,8 @@ pub enum PlanSource {
     Walk,
     /// A scripted motion (`targets` holds the file).
     Targets,
+    /// The dynamic walk (`zmp` holds its parameters), streamed one frame per control tick.
+    Zmp,
 }
 
 /// The IK solver, by name.
@@ -41,6 +43,9 @@ pub struct PlanParams {
     /// The walk's parameters, for a walk.
     #[serde(with = "sorted")]
     pub walk: Option<WalkParams>,
+    /// The dynamic walk's parameters, for a dynamic walk; absent in recordings from before it.
+    #[serde(default, with = "sorted", skip_serializing_if = "Option::is_none")]
+    pub zmp: Option<ZmpWalkParams>,
     /// The targets file's name, for scripted motions.
     pub targets_name: Option<String>,
     /// The whole targets file, for scripted motions (so that `--from plan` can re-plan).
@@ -94,6 +99,16 @@ impl PlanParams {
         }
     }
 
+    /// The parameters of a dynamic walk.
+    pub fn zmp(zmp: ZmpWalkParams, poses: usize, solver: &Solver, port: String, send_unconverged: bool) -> Self {
+        PlanParams { source: PlanSource::Zmp, zmp: Some(zmp), ..Self::common(poses, solver, port, send_unconverged) }
+    }
+
+    /// Whether the session streams its poses (one frame each, no wait for the board between).
+    pub fn streamed(&self) -> bool {
+        self.source == PlanSource::Zmp
+    }
+
     /// The parameters of a scripted motion; `min_margin_m: None` accepts any margin.
     pub fn targets(
         file: TargetsFile,
@@ -128,6 +143,7 @@ impl PlanParams {
         PlanParams {
             source: PlanSource::Walk,
             walk: None,
+            zmp: None,
             targets_name: None,
             targets: None,
             keyframes: None,

@@ -490,6 +490,12 @@ pub fn rerun_from(robot: &Robot, rec: &Recording, stage: Stage, choice: SolverCh
     let plan = match (stage, params.source, &params.walk, &params.targets) {
         (Stage::Plan, PlanSource::Walk, Some(walk), _) => kokone_gait::plan_walk(robot, walk)
             .map_err(|e| replan(format!("the recorded walk cannot be planned again: {e}")))?,
+        (Stage::Plan, PlanSource::Zmp, ..) if params.zmp.is_some() => {
+            let zmp = params.zmp.as_ref().ok_or_else(|| replan("no dynamic walk parameters".into()))?;
+            kokone_gait::plan_zmp_walk(robot, zmp)
+                .map_err(|e| replan(format!("the recorded dynamic walk cannot be planned again: {e}")))?
+                .poses
+        }
         (Stage::Plan, PlanSource::Targets, _, Some(file)) => {
             kokone_gait::plan_keyframes(robot, file, params.min_margin_m.unwrap_or(f64::NEG_INFINITY))
                 .map_err(|e| replan(format!("the recorded keyframes cannot be planned again: {e}")))?

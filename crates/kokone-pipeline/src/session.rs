@@ -165,6 +165,16 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             self.recorder.flush()?;
             control.pose_done(pose);
         }
+        if self.config.stream
+            && self.transport.is_some()
+            && let Some(last) = plan.last()
+        {
+            // The last streamed move ends; the board says when it is done.
+            self.wait_until(Duration::from_secs_f64(start_s), last.index, control)?;
+            let ssc = |error| PipelineError::Ssc32 { pose: last.index, error };
+            self.transport_mut()?.wait_until_idle(Duration::from_millis(20), Duration::from_secs(2)).map_err(ssc)?;
+            self.drain()?;
+        }
         self.summary.duration_s = start_s;
         if self.summary.min_margin_m == f64::INFINITY {
             self.summary.min_margin_m = 0.0;
@@ -216,7 +226,7 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         self.recorder.write(t, &tf)?;
         self.recorder.write(t, &scene)?;
         let start = if self.previous.is_empty() { Some(self.start_frame(pose, t)?) } else { None };
-        let steps = self.config.ease_steps.max(1);
+        let steps = if self.config.stream { 1 } else { self.config.ease_steps.max(1) };
         let step_s = pose.duration_s / f64::from(steps);
         let target = self.frame_angles(pose, &joints);
         let from = self.previous.clone();
@@ -231,14 +241,25 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
                 })
                 .collect();
             let at = self.ns(start_s + f64::from(k - 1) * step_s);
-            frames.push(self.encode_frame(pose.index, &angles, step_s, at)?);
+            let frame = self.encode_frame(pose.index, &angles, step_s, at)?;
+            let line_s = frame.bytes.len() as f64 * kokone_ssc32::BYTE_TIME.as_secs_f64();
+            if self.config.stream && line_s >= step_s {
+                return Err(PipelineError::SerialBudget {
+                    pose: pose.index,
+                    bytes: frame.bytes.len(),
+                    line_ms: line_s * 1e3,
+                    period_ms: step_s * 1e3,
+                });
+            }
+            frames.push(frame);
         }
         if let Some((stand, frame)) = start {
             self.send(stand.index, &frame, start_s, Some(start_s), control)?;
         }
         for (k, frame) in frames.iter().enumerate() {
             let at_s = start_s + k as f64 * step_s;
-            let last = k + 1 == frames.len();
+            // Streamed, the board is not asked between poses (`run` asks after the last).
+            let last = k + 1 == frames.len() && !self.config.stream;
             self.send(pose.index, frame, at_s, last.then_some(start_s + pose.duration_s), control)?;
         }
         Ok(())

@@ -4,8 +4,10 @@
 //! stepped virtual clock in tests). The board:
 //! - parses what it receives (malformed lines are ignored and kept in [`Board::errors`]);
 //! - moves 32 servos in 20 ms frames: the pulse a servo gets changes only at frame boundaries;
-//! - runs a line's servos as a group move: all start together at the next frame and arrive
-//!   together after `max(T, the slowest servo's distance / its S)`;
+//! - runs a line's servos as a group move: from the pulse of the frame the line arrived in, each
+//!   frame from the next on steps a share of the way, and all arrive together after
+//!   `max(T, the slowest servo's distance / its S)` (a 20 ms move: at the next frame); a new
+//!   line during a move starts from where the servo is, so moves streamed every frame follow;
 //! - ignores T and S for a servo's first move after power-up (it does not know where the servo
 //!   is), which jumps to its target at the next frame;
 //! - `STOP` freezes a servo where it is; `PO` shifts its output pulse by −100…100 µs;
@@ -45,22 +47,23 @@ struct Channel {
 }
 
 impl Channel {
-    /// The pulse emitted in the frame starting at `frame_time`.
+    /// The pulse emitted in the frame starting at `frame_time`: the first frame of the move
+    /// (`start`) already steps its share, `FRAME / duration`, of the way.
     fn pulse_at(&self, frame_time: Duration) -> Option<f64> {
         let from = self.from_us?;
         if frame_time < self.start {
             return Some(from);
         }
-        if frame_time >= self.start + self.duration {
+        if frame_time + FRAME >= self.start + self.duration {
             return Some(self.target_us);
         }
-        let k = (frame_time - self.start).as_secs_f64() / self.duration.as_secs_f64();
+        let k = (frame_time + FRAME - self.start).as_secs_f64() / self.duration.as_secs_f64();
         Some(from + (self.target_us - from) * k)
     }
 
     /// Pending or in progress: its target frame has not been emitted yet.
     fn moving_at(&self, frame_time: Duration) -> bool {
-        self.from_us.is_some() && frame_time < self.start + self.duration
+        self.from_us.is_some() && (frame_time < self.start || frame_time + FRAME < self.start + self.duration)
     }
 }
 
@@ -80,13 +83,6 @@ impl Default for Board {
     fn default() -> Self {
         Self::new()
     }
-}
-
-/// Start of the first frame at or after `t`.
-fn next_frame(t: Duration) -> Duration {
-    let f = FRAME.as_nanos();
-    let n = t.as_nanos().div_ceil(f);
-    Duration::from_nanos((n * f) as u64)
 }
 
 /// Start of the frame containing `t`.
@@ -133,7 +129,8 @@ impl Board {
         let frame = frame_of(now);
         match command {
             Command::Move { servos, time_ms } => {
-                let start = next_frame(now);
+                // The first frame after the one the line arrived in.
+                let start = frame + FRAME;
                 // The group's duration: the longest of T and every servo's distance / S.
                 let mut duration = Duration::from_millis(u64::from(time_ms.unwrap_or(0)));
                 for s in servos {

@@ -42,6 +42,21 @@ fn group_moves_start_and_arrive_together_in_20ms_frames() {
 }
 
 #[test]
+fn moves_streamed_every_frame_are_followed() {
+    // A dynamic walk's frames: a 20 ms move sent every 20 ms, each arriving mid-frame (the line
+    // takes ~15 ms). Each is reached at the frame after it arrives, from where the servo is.
+    let mut b = Board::new();
+    b.receive(b"#0P1500\r", ms(0));
+    for k in 1..=10u64 {
+        let line = format!("#0P{}T20\r", 1500 + 10 * k);
+        b.receive(line.as_bytes(), ms(20 * k + 15));
+        let next = ms(20 * (k + 1));
+        assert_eq!(b.pulse_width_us(0, next), Some((1500 + 10 * k) as f64), "frame {k}");
+    }
+    assert!(!b.is_moving(ms(20 * 11)));
+}
+
+#[test]
 fn speed_caps_the_move_and_the_group_waits_for_the_slowest() {
     let mut b = Board::new();
     b.receive(b"#0P1000 #1P1000\r", ms(0));

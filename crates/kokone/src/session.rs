@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use kokone_gait::{PlannedPose, TargetsFile, WalkParams};
+use kokone_gait::{PlannedPose, TargetsFile, WalkParams, ZmpWalkParams};
 use kokone_log::Topic;
 use kokone_model::Robot;
 use kokone_pipeline::{GivenIk, Header, PipelineError, PlanParams, Session, SessionConfig, Solver, Summary};
@@ -57,6 +57,8 @@ impl Setup<'_> {
 pub enum Origin {
     /// The thesis' walk with these parameters.
     Walk(WalkParams),
+    /// The dynamic walk with these parameters.
+    Zmp(ZmpWalkParams),
     /// A targets file, with the margin it was planned with (`None`: any).
     Targets {
         /// The file.
@@ -97,6 +99,7 @@ pub fn session(
     };
     let params: PlanParams = match origin {
         Origin::Walk(walk) => PlanParams::walk(walk, plan.len(), &solver, port, send_unconverged),
+        Origin::Zmp(zmp) => PlanParams::zmp(zmp, plan.len(), &solver, port, send_unconverged),
         Origin::Targets { file, min_margin_m } => {
             PlanParams::targets(*file, min_margin_m, plan.len(), &solver, port, send_unconverged)
         }
@@ -108,7 +111,7 @@ pub fn session(
     // Offline (virtual clock) recordings start at t = 0 so that they are reproducible; real-time
     // ones carry the wall clock.
     let base_time_ns = recording_file::base_time_ns(transport.as_ref().map(|t| t.port().as_ref()));
-    let config = SessionConfig { ease_steps: params.ease_steps, ..s.config(base_time_ns) };
+    let config = SessionConfig { ease_steps: params.ease_steps, stream: params.streamed(), ..s.config(base_time_ns) };
     let metadata = recording_file::metadata(BTreeMap::from([
         ("robot".to_string(), robot.description().name.clone()),
         ("solver".to_string(), solver.name().to_string()),

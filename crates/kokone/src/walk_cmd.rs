@@ -6,7 +6,8 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::Args;
 use kokone_ga::GaOptions;
-use kokone_gait::{TargetsFile, WalkParams};
+use kokone_gait::footsteps::FootstepRequest;
+use kokone_gait::{TargetsFile, WalkParams, ZmpWalkParams};
 use kokone_model::Robot;
 use kokone_pipeline::Solver;
 use kokone_ssc32::{Calibration, PortSpec};
@@ -34,14 +35,49 @@ pub struct SessionArgs {
     port: PortArgs,
 }
 
-/// Plans the thesis' static walk, solves, encodes and sends it, recording everything.
+/// Which walk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Gait {
+    /// The thesis' statically stable walk: a keyframe every --pose-duration-s.
+    Static,
+    /// The dynamic walk: ZMP preview control, one frame per 20 ms tick, streamed.
+    Zmp,
+}
+
+/// Plans a walk, solves, encodes and sends it, recording everything.
 ///
-/// Defaults: 2 cycles, step 2 cm, foot lift 1 cm, the hip 1 cm below standing, sway chosen so
-/// that the centre of mass sits over the support foot, 0.8 s per pose, the GA with seed 1, the
-/// built-in SSC-32 emulator on a virtual clock (the recording is then deterministic), output
-/// kokone-<UTC time>.mcap.
+/// `--gait static` (the thesis'): 2 cycles, step 2 cm, foot lift 1 cm, the hip 1 cm below
+/// standing, sway chosen so that the centre of mass sits over the support foot, 0.8 s per pose.
+/// `--gait zmp`: 20 steps at 5 cm/s in 0.3 s steps (20% on both feet), the feet 4.5 cm apart,
+/// the hip 1 cm low, the feet lifted 1 cm, a pose (frame) every 20 ms. Both: the GA with seed 1,
+/// the built-in SSC-32 emulator on a virtual clock (the recording is then deterministic),
+/// output kokone-<UTC time>.mcap.
 #[derive(Debug, Args)]
 pub struct WalkArgs {
+    /// The walk.
+    #[arg(long, value_enum, default_value_t = Gait::Static)]
+    gait: Gait,
+    /// Dynamic walk: forward speed, m/s.
+    #[arg(long, default_value_t = 0.05)]
+    speed_m_s: f64,
+    /// Dynamic walk: steps.
+    #[arg(long, default_value_t = 20)]
+    steps: u32,
+    /// Dynamic walk: time of one step, seconds.
+    #[arg(long, default_value_t = 0.3)]
+    step_time_s: f64,
+    /// Dynamic walk: share of a step on both feet.
+    #[arg(long, default_value_t = 0.2)]
+    double_support_fraction: f64,
+    /// Dynamic walk: distance between the feet's centres, metres.
+    #[arg(long, default_value_t = 0.045)]
+    step_width_m: f64,
+    /// Dynamic walk: control period (one frame each), seconds.
+    #[arg(long, default_value_t = 0.02)]
+    period_s: f64,
+    /// Dynamic walk: the preview controller's jerk weight R (the ZMP error's is 1).
+    #[arg(long, default_value_t = 1e-9)]
+    zmp_r: f64,
     /// Walk cycles (8 poses each, after 4 initialisation poses).
     #[arg(long, default_value_t = 2)]
     cycles: u32,
@@ -79,6 +115,25 @@ pub struct RunArgs {
 
 pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files: Files) -> anyhow::Result<ExitCode> {
     let s = &args.session;
+    if args.gait == Gait::Zmp {
+        let defaults = ZmpWalkParams::default();
+        let params = ZmpWalkParams {
+            footsteps: FootstepRequest {
+                speed_m_s: args.speed_m_s,
+                steps: args.steps,
+                step_width_m: args.step_width_m,
+                step_time_s: args.step_time_s,
+                double_support_fraction: args.double_support_fraction,
+            },
+            hip_height_m: args.hip_height_m.unwrap_or(defaults.hip_height_m),
+            lift_m: args.foot_lift_m,
+            period_s: args.period_s,
+            r: args.zmp_r,
+            ..defaults
+        };
+        let walk = kokone_gait::plan_zmp_walk(robot, &params).context("the dynamic walk cannot be planned")?;
+        return session::session(robot, calibration, &walk.poses, Origin::Zmp(params), &s.setup()?, files);
+    }
     let params = WalkParams {
         step_length_m: args.step_length_m,
         foot_lift_m: args.foot_lift_m,
