@@ -7,6 +7,8 @@
 //! calibration into `/ssc32/command`; sends it (when there is a port) and records the bytes
 //! that went each way on `/ssc32/tx` and `/ssc32/rx`; waits out the pose on the port's clock,
 //! asks the board whether the move is done (`Q`, polled until `.`); and flushes the recording, so that a crash loses at most the pose in progress.
+//! A streamed session (`SessionConfig::stream`, the dynamic walk) sends one frame per pose on
+//! schedule and asks the board only after the last.
 //!
 //! Time: a message's log time is `base_time_ns` plus its time in the session. Plan and IK
 //! messages carry their pose's scheduled start; transfers carry the port clock. On the emulated
