@@ -9,14 +9,14 @@
 //! the same stages (IK, encoding, sending, recording) carry it; the session streams them (one
 //! frame per pose, on schedule).
 
-use kokone_model::frames::{MassFrame, Support};
+use kokone_model::frames::Support;
 use kokone_model::{LegJoints, Robot, Side};
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::footsteps::{self, Footstep, FootstepRequest};
 use crate::preview::{self, PreviewParams};
-use crate::stability::{convex_hull, signed_margin, sole_corners, support_polygon};
+use crate::stability::{signed_margin, support_polygon};
 use crate::{GaitError, PlannedPose, Stability};
 
 const GRAVITY_M_S2: f64 = 9.81;
@@ -119,28 +119,6 @@ impl ZmpWalkParams {
     }
 }
 
-/// Every mass of the description in the world frame, with the legs at `joints` (arms and head
-/// at neutral).
-fn masses_in_world(robot: &Robot, world_from_hip: &Isometry3<f64>, joints: &[LegJoints; 2]) -> Vec<(Point3<f64>, f64)> {
-    let frames = [robot.leg(Side::Right).frames(&joints[0]), robot.leg(Side::Left).frames(&joints[1])];
-    robot
-        .description()
-        .mass
-        .links
-        .iter()
-        .map(|link| {
-            let com = Point3::from(Vector3::from(link.com_m));
-            let at = match MassFrame::parse(&link.frame) {
-                Some(MassFrame::LegLink { side, link: i }) => {
-                    world_from_hip * frames[usize::from(side == Side::Left)].hip_from_links[i - 1] * com
-                }
-                _ => world_from_hip * robot.hip_from_upper_frame(&link.frame).unwrap_or_else(Isometry3::identity) * com,
-            };
-            (at, link.mass_kg)
-        })
-        .collect()
-}
-
 /// Plans the dynamic walk of `params` for `robot`.
 pub fn plan_zmp_walk(robot: &Robot, params: &ZmpWalkParams) -> Result<ZmpWalk, GaitError> {
     params.validate()?;
@@ -212,7 +190,9 @@ pub fn plan_zmp_walk(robot: &Robot, params: &ZmpWalkParams) -> Result<ZmpWalk, G
         }
         offset = hip.translation.vector - com.coords;
         previous = joints;
-        masses.push(masses_in_world(robot, &hip, &joints));
+        masses.push(
+            robot.masses_in_hip(&joints[0], &joints[1]).into_iter().map(|(p, m)| (hip * p, m)).collect::<Vec<_>>(),
+        );
         let polygon = support_polygon(robot, support, &feet[0], &feet[1]);
         let margin_m = signed_margin(&polygon, [com.x, com.y]);
         let phase =
@@ -283,19 +263,9 @@ pub fn plan_zmp_walk(robot: &Robot, params: &ZmpWalkParams) -> Result<ZmpWalk, G
             den += vertical;
         }
         let zmp = [num_x / den, num_y / den];
-        let pose = &poses[k];
-        let polygon = convex_hull(
-            &Side::BOTH
-                .into_iter()
-                .filter(|&s| match pose.support {
-                    Support::Double => true,
-                    Support::Right => s == Side::Right,
-                    Support::Left => s == Side::Left,
-                })
-                .flat_map(|s| sole_corners(robot, &pose.world_from_foot(s)))
-                .collect::<Vec<_>>(),
-        );
-        let margin = signed_margin(&polygon, zmp);
+        // The support polygon the tick's pose was planned with.
+        let polygon = &poses[k].stability.support_polygon_m;
+        let margin = signed_margin(polygon, zmp);
         ticks[k].multibody_m = zmp;
         ticks[k].multibody_margin_m = margin;
         min_margin = min_margin.min(margin);

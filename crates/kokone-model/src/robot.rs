@@ -328,25 +328,38 @@ impl Robot {
         Isometry3::translation(0.0, 0.0, self.neutral_hip_height_m())
     }
 
-    /// Centre of mass in the hip frame for the given leg joints (arms and head at neutral).
-    pub fn centre_of_mass_in_hip(&self, right: &LegJoints, left: &LegJoints) -> Vector3<f64> {
+    /// Every mass of the description in the hip frame, with its mass, for the given leg joints
+    /// (arms and head at neutral).
+    pub fn masses_in_hip(&self, right: &LegJoints, left: &LegJoints) -> Vec<(nalgebra::Point3<f64>, f64)> {
         let right_frames = self.right.frames(right);
         let left_frames = self.left.frames(left);
+        self.description
+            .mass
+            .links
+            .iter()
+            .map(|link| {
+                let com = frames::vec3(link.com_m);
+                let com_in_hip = match MassFrame::parse(&link.frame) {
+                    Some(MassFrame::Hip | MassFrame::JointLink { .. }) | None => {
+                        self.hip_from_upper_frame(&link.frame).map_or(com, |f| f.transform_point(&com.into()).coords)
+                    }
+                    Some(MassFrame::LegLink { side, link }) => {
+                        let f = if side == Side::Right { &right_frames } else { &left_frames };
+                        f.hip_from_links[link - 1].transform_point(&com.into()).coords
+                    }
+                };
+                (com_in_hip.into(), link.mass_kg)
+            })
+            .collect()
+    }
+
+    /// Centre of mass in the hip frame for the given leg joints (arms and head at neutral).
+    pub fn centre_of_mass_in_hip(&self, right: &LegJoints, left: &LegJoints) -> Vector3<f64> {
         let mut weighted = Vector3::zeros();
         let mut total_kg = 0.0;
-        for link in &self.description.mass.links {
-            let com = frames::vec3(link.com_m);
-            let com_in_hip = match MassFrame::parse(&link.frame) {
-                Some(MassFrame::Hip | MassFrame::JointLink { .. }) | None => {
-                    self.hip_from_upper_frame(&link.frame).map_or(com, |f| f.transform_point(&com.into()).coords)
-                }
-                Some(MassFrame::LegLink { side, link }) => {
-                    let f = if side == Side::Right { &right_frames } else { &left_frames };
-                    f.hip_from_links[link - 1].transform_point(&com.into()).coords
-                }
-            };
-            weighted += com_in_hip * link.mass_kg;
-            total_kg += link.mass_kg;
+        for (p, m) in self.masses_in_hip(right, left) {
+            weighted += p.coords * m;
+            total_kg += m;
         }
         weighted / total_kg
     }
