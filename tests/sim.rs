@@ -167,24 +167,33 @@ fn the_dynamic_walk_streams_a_frame_per_tick_and_stands_in_the_simulator() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A dynamic walk with `extra` arguments that must be refused (exit 1); its stderr and the
+/// recording's path (in a fresh scratch folder, removed by the caller).
+fn refused_zmp_walk(name: &str, extra: &[&str]) -> (String, std::path::PathBuf) {
+    let out = scratch(name).join("walk.mcap");
+    let mut args = vec!["walk", "--gait", "zmp", "--solver", "analytic", "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let run = kokone(&args);
+    assert_eq!(run.status.code(), Some(1));
+    (String::from_utf8_lossy(&run.stderr).into_owned(), out)
+}
+
 #[test]
 fn a_dynamic_walk_too_fast_for_the_servos_is_refused_before_anything_is_sent() {
-    let dir = scratch("sim-zmp-fast");
-    let out = dir.join("fast.mcap");
-    let run = kokone(&[
-        "walk",
-        "--gait",
-        "zmp",
-        "--speed-m-s",
-        "0.1",
-        "--solver",
-        "analytic",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(run.status.code(), Some(1));
-    let stderr = String::from_utf8_lossy(&run.stderr);
+    let (stderr, out) = refused_zmp_walk("sim-zmp-fast", &["--speed-m-s", "0.1"]);
     assert!(stderr.contains("servo right_knee_pitch would turn at") && stderr.contains("rated 375°/s"), "{stderr}");
     assert!(!out.exists(), "nothing recorded, nothing sent");
-    std::fs::remove_dir_all(&dir).ok();
+    std::fs::remove_dir_all(out.parent().unwrap()).ok();
+}
+
+#[test]
+fn a_dynamic_walk_faster_than_the_serial_line_is_refused_before_the_first_byte() {
+    // 5 ms ticks: a 22-servo frame is 169 bytes, 14.7 ms at 115200 baud.
+    let (stderr, out) = refused_zmp_walk("sim-zmp-line", &["--period-s", "0.005"]);
+    assert!(stderr.contains("169 bytes") && stderr.contains("the line cannot keep up"), "{stderr}");
+    assert!(messages(&out, "/ssc32/tx").is_empty(), "no byte went to the board");
+    assert!(messages(&out, "/ssc32/command").is_empty(), "nothing was encoded");
+    let log = messages(&out, "/log");
+    assert!(log.iter().any(|(_, m)| m["message"].as_str().unwrap().contains("the line cannot keep up")), "{log:?}");
+    std::fs::remove_dir_all(out.parent().unwrap()).ok();
 }

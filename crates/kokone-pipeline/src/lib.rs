@@ -180,7 +180,7 @@ pub enum PipelineError {
     },
     /// A streamed frame takes longer on the serial line than its move.
     #[error(
-        "pose {pose}: its frame is {bytes} bytes, {line_ms:.1} ms on the 115200-baud line, longer than its {period_ms:.1} ms move: the line cannot keep up (lengthen the control period or command fewer servos)"
+        "pose {pose}: its frame can be {bytes} bytes, {line_ms:.1} ms on the 115200-baud line, not shorter than its {period_ms:.1} ms move: the line cannot keep up (lengthen the control period or command fewer servos)"
     )]
     SerialBudget {
         /// Pose index.

@@ -145,6 +145,9 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         given: Option<&[GivenIk]>,
         control: &mut dyn Control,
     ) -> Result<Summary, PipelineError> {
+        if self.config.stream {
+            self.check_serial_budget(plan)?;
+        }
         if let (Some(tr), Some(first), Some(last)) = (self.transport.as_mut(), plan.first(), plan.last()) {
             let travel = last.world_from_hip.translation.vector - first.world_from_hip.translation.vector;
             tr.port_mut().expect_hip_travel([travel.x, travel.y]);
@@ -183,6 +186,29 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         let t = self.ns(start_s);
         log_line(&mut self.recorder, t, LogLevel::Info, &done)?;
         Ok(self.summary.clone())
+    }
+
+    /// A streamed plan sends one frame per pose and the next follows when the pose's time is up,
+    /// so every frame must be off the line by then. Checked for the whole plan before anything
+    /// is sent or recorded, against the longest frame the calibration's servos can make (the
+    /// per-frame check in `pose` stays, on the real bytes). The refusal goes to `/log`.
+    fn check_serial_budget(&mut self, plan: &[PlannedPose]) -> Result<(), PipelineError> {
+        for pose in plan {
+            let bytes = kokone_ssc32::longest_frame_bytes(self.calibration, pose.duration_s);
+            let line_s = bytes as f64 * kokone_ssc32::BYTE_TIME.as_secs_f64();
+            if !(line_s < pose.duration_s) {
+                let e = PipelineError::SerialBudget {
+                    pose: pose.index,
+                    bytes,
+                    line_ms: line_s * 1e3,
+                    period_ms: pose.duration_s * 1e3,
+                };
+                log_line(&mut self.recorder, self.config.base_time_ns, LogLevel::Error, &e.to_string())?;
+                self.recorder.flush()?;
+                return Err(e);
+            }
+        }
+        Ok(())
     }
 
     /// Re-sends a replay's schedule (see [`replay::replay`]).

@@ -196,3 +196,23 @@ pub fn encode(
     frame.bytes = protocol::to_bytes(&[frame.command()]);
     Ok(frame)
 }
+
+/// The longest line a group move of every calibrated servo can take with a move time of
+/// `move_time_s`: each servo's `#<ch>P<pw>` at the widest pulse its limits allow, then
+/// `T<ms>` and the carriage return (no per-servo speeds). A bound on any frame [`encode`] makes
+/// of these servos, known before a pose is solved: what a streamed session checks against the
+/// serial line before it sends its first byte.
+pub fn longest_frame_bytes(calibration: &Calibration, move_time_s: f64) -> usize {
+    let digits = |n: u64| n.checked_ilog10().map_or(1, |d| d as usize + 1);
+    let servos: usize = calibration
+        .servos()
+        .iter()
+        .map(|s| {
+            let pulse = digits(u64::from(s.min_pulse_width_us)).max(digits(u64::from(s.max_pulse_width_us)));
+            2 + digits(u64::from(s.channel)) + pulse
+        })
+        .sum();
+    let time_ms = (move_time_s * 1000.0 - 1e-9).ceil().max(0.0) as u64;
+    let time = if time_ms > 0 { 1 + digits(time_ms) } else { 0 };
+    servos + time + 1
+}

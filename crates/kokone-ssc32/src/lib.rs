@@ -25,7 +25,7 @@ pub mod safety;
 pub mod transport;
 
 pub use calibration::Calibration;
-pub use encoder::{EncodeOptions, EncodedFrame, SpeedPolicy, encode};
+pub use encoder::{EncodeOptions, EncodedFrame, SpeedPolicy, encode, longest_frame_bytes};
 pub use error::Ssc32Error;
 pub use safety::MotionGuard;
 pub use transport::{BYTE_TIME, EmulatedPort, MockPort, Port, PortRecord, PortSpec, SerialPort, Transport, open};

@@ -3,7 +3,7 @@
 use kokone_model::RobotDescription;
 use kokone_ssc32::calibration::{CalibrationFile, KOKONE_CALIBRATION_JSON};
 use kokone_ssc32::protocol::{self, Command, Event};
-use kokone_ssc32::{Calibration, EncodeOptions, SpeedPolicy, Ssc32Error, encode};
+use kokone_ssc32::{Calibration, EncodeOptions, SpeedPolicy, Ssc32Error, encode, longest_frame_bytes};
 
 fn kokone() -> (RobotDescription, Calibration) {
     let robot = RobotDescription::kokone();
@@ -211,6 +211,22 @@ fn built_in_calibration_matches_its_schema() {
 }
 
 #[test]
+fn the_longest_frame_bound_is_met_by_a_full_frame_of_four_digit_pulses() {
+    let (robot, calibration) = kokone();
+    // Every servo at its neutral angle: all 22 pulses have four digits (1000–2000 µs).
+    let frame: Vec<(&str, f64)> = robot.all_joints().map(|j| (j.name.as_str(), j.neutral_rad)).collect();
+    for (time_s, time_digits) in [(0.02, 2), (0.2, 3), (1.0, 4)] {
+        let encoded = encode(&calibration, &frame, &[], &EncodeOptions::timed(time_s)).unwrap();
+        assert!(encoded.servos.iter().all(|s| s.pulse_width_us >= 1000));
+        assert_eq!(encoded.bytes.len(), longest_frame_bytes(&calibration, time_s));
+        // 22 servos: "#<ch>P<pw>" is 7 bytes on channels 0–9 and 8 on 10–31; then T, CR.
+        assert_eq!(encoded.bytes.len(), 10 * 7 + 12 * 8 + 1 + time_digits + 1);
+    }
+    // A plain positioning frame (no move time) has no T.
+    assert_eq!(longest_frame_bytes(&calibration, 0.0), 10 * 7 + 12 * 8 + 1);
+}
+
+#[test]
 fn encoded_frames_are_single_group_moves() {
     let (robot, calibration) = kokone();
     let frame: Vec<(&str, f64)> = robot.all_joints().map(|j| (j.name.as_str(), j.neutral_rad)).collect();
@@ -242,6 +258,7 @@ mod property {
             let encoded = encode(&calibration, &frame, &[], &EncodeOptions::timed(f64::from(time_ms) / 1000.0)).unwrap();
             prop_assert_eq!(encoded.time_ms as u32, time_ms);
             prop_assert_eq!(encoded.servos.len(), frame.len());
+            prop_assert!(encoded.bytes.len() <= longest_frame_bytes(&calibration, f64::from(time_ms) / 1000.0));
             match protocol::parse(&encoded.bytes).as_slice() {
                 [Event::Line(commands)] => prop_assert_eq!(commands, &vec![encoded.command()]),
                 other => prop_assert!(false, "{:?}", other),
