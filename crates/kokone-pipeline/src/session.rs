@@ -196,7 +196,7 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         for pose in plan {
             let bytes = kokone_ssc32::longest_frame_bytes(self.calibration, pose.duration_s);
             let line_s = bytes as f64 * kokone_ssc32::BYTE_TIME.as_secs_f64();
-            if !(line_s < pose.duration_s) {
+            if line_s >= pose.duration_s || pose.duration_s.is_nan() {
                 let e = PipelineError::SerialBudget {
                     pose: pose.index,
                     bytes,
