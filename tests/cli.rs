@@ -170,6 +170,31 @@ fn plot_writes_three_svg_pictures() {
 }
 
 #[test]
+fn plot_draws_a_dynamic_walks_zmp_and_centre_of_mass() {
+    let dir = std::env::temp_dir().join(format!("kokone-plot-zmp-{}", std::process::id()));
+    let golden = concat!(env!("CARGO_MANIFEST_DIR"), "/../../recordings/walk-zmp.mcap");
+    let out = kokone(&["plot", golden, "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let svg = std::fs::read_to_string(dir.join("zmp.svg")).unwrap();
+    for label in ["reference ZMP", "cart-table ZMP", "multibody ZMP", "centre of mass (cart)"] {
+        assert_eq!(
+            svg.lines().filter(|l| l.trim() == label).count(),
+            2,
+            "{label}: in the forward and the sideways legend"
+        );
+    }
+    // The golden walk's smallest multibody margin, in the title.
+    assert!(svg.contains("smallest multibody ZMP margin 15.4 mm"), "{}", &svg[..400]);
+    std::fs::remove_dir_all(&dir).ok();
+    // A static walk has no ZMP picture.
+    let dir = std::env::temp_dir().join(format!("kokone-plot-static-{}", std::process::id()));
+    let golden = concat!(env!("CARGO_MANIFEST_DIR"), "/../../recordings/walk-analytic.mcap");
+    assert!(kokone(&["plot", golden, "--out", dir.to_str().unwrap()]).status.success());
+    assert!(!dir.join("zmp.svg").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn export_rerun_and_walk_rrd_write_rrd_files() {
     let dir = std::env::temp_dir().join(format!("kokone-rrd-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -60,18 +60,25 @@ fn golden_recordings_are_reproduced() {
         let out = kokone(&argv);
         assert_eq!(out.status.code(), Some(*code), "kokone {argv:?}: {}", String::from_utf8_lossy(&out.stderr));
         let golden = recordings().join(name);
-        if update {
-            std::fs::copy(&fresh, &golden).unwrap();
+        if !golden.exists() {
+            if update {
+                std::fs::copy(&fresh, &golden).unwrap();
+            } else {
+                failures.push(format!(
+                    "missing golden {}: run UPDATE_GOLDEN=1 cargo test --release -p kokone --test golden",
+                    golden.display()
+                ));
+            }
             continue;
         }
-        assert!(
-            golden.exists(),
-            "missing golden {}: run UPDATE_GOLDEN=1 cargo test --release -p kokone --test golden",
-            golden.display()
-        );
         let diff = kokone(&["diff".into(), golden.display().to_string(), fresh.display().to_string()]);
         match diff.status.code() {
             Some(0) => {}
+            // Rewritten only when it differs (the file also records its command line, which
+            // names this run's scratch folder).
+            Some(1) if update => {
+                std::fs::copy(&fresh, &golden).unwrap();
+            }
             Some(1) => failures
                 .push(format!("{name} differs from its golden file:\n{}", String::from_utf8_lossy(&diff.stdout))),
             _ => failures.push(format!("{name}: diff failed: {}", String::from_utf8_lossy(&diff.stderr))),

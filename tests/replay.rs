@@ -58,6 +58,22 @@ fn dry_run_prints_the_frames_and_sends_nothing() {
 }
 
 #[test]
+fn a_dynamic_walk_rerun_from_any_stage_reproduces_its_footsteps_zmp_and_com() {
+    let dir = scratch("from-zmp");
+    let zmp = golden("walk-zmp.mcap");
+    for stage in ["plan", "ik", "encode"] {
+        let out = dir.join(format!("{stage}.mcap"));
+        ok(&["replay", &zmp, "--from", stage, "--out", out.to_str().unwrap()]);
+        let (code, report) = diff_json(&zmp, out.to_str().unwrap());
+        assert_eq!(code, 0, "--from {stage}: {report}");
+        for topic in ["/plan/footsteps", "/plan/zmp", "/plan/com"] {
+            assert!(channel(&report, topic)["a_messages"].as_u64().unwrap() > 0, "--from {stage}: {topic} {report}");
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn from_ik_with_the_same_seed_reproduces_and_with_another_differs_downstream_only() {
     let dir = scratch("from");
     let golden_ga = golden("walk-ga-seed1.mcap");

@@ -1,8 +1,12 @@
 #!/usr/bin/env python3
 """Opens a Kokone recording with an independent MCAP reader (the `mcap` PyPI package) and
-checks its channel list, schemas, encodings and message counts.
+checks its channel list, schemas, encodings and message counts, and validates every message
+against the JSON Schema its channel embeds (the `jsonschema` PyPI package).
 
-    python3 tools/check_mcap.py RECORDING.mcap --poses 25 [--ga]
+    python3 tools/check_mcap.py RECORDING.mcap --poses 25 [--ga] [--dynamic]
+
+`--dynamic`: a dynamic walk (streamed, one frame per pose), which also records
+/plan/footsteps, /plan/zmp and /plan/com.
 
 Exit 0 if everything matches, 1 with one line per problem otherwise.
 """
@@ -11,6 +15,7 @@ import argparse
 import json
 import sys
 
+from jsonschema import Draft202012Validator
 from mcap.reader import make_reader
 
 CHANNELS = {
@@ -30,13 +35,21 @@ CHANNELS = {
     "/replay/frame": "kokone.ReplayFrame",
 }
 
+DYNAMIC = {
+    "/plan/footsteps": "kokone.PlanFootsteps",
+    "/plan/zmp": "kokone.PlanZmp",
+    "/plan/com": "kokone.PlanCom",
+}
+
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("recording")
     parser.add_argument("--poses", type=int, required=True, help="poses the session completed")
     parser.add_argument("--ga", action="store_true", help="the session used the GA solver")
+    parser.add_argument("--dynamic", action="store_true", help="a dynamic walk (--gait zmp)")
     args = parser.parse_args()
+    wanted = dict(CHANNELS, **(DYNAMIC if args.dynamic else {}))
 
     problems = []
     with open(args.recording, "rb") as f:
@@ -46,22 +59,27 @@ def main() -> int:
             print(f"{args.recording}: no summary section (an unfinished recording?)")
             return 1
         channels = {c.topic: c for c in summary.channels.values()}
-        if set(channels) != set(CHANNELS):
-            problems.append(f"channels {sorted(channels)} != {sorted(CHANNELS)}")
-        for topic, schema_name in CHANNELS.items():
+        if set(channels) != set(wanted):
+            problems.append(f"channels {sorted(channels)} != {sorted(wanted)}")
+        validators = {}
+        for topic, schema_name in wanted.items():
             channel = channels.get(topic)
             if channel is None:
                 continue
             schema = summary.schemas[channel.schema_id]
             if schema.name != schema_name or schema.encoding != "jsonschema" or channel.message_encoding != "json":
                 problems.append(f"{topic}: schema {schema.name}/{schema.encoding}, encoding {channel.message_encoding}")
-            json.loads(schema.data)  # the schema is JSON
-        counts = {topic: 0 for topic in CHANNELS}
+            validators[topic] = Draft202012Validator(json.loads(schema.data))
+        counts = {topic: 0 for topic in wanted}
         last_time = {}
         ease_steps = 1
         for schema, channel, message in reader.iter_messages(log_time_order=False):
             counts[channel.topic] += 1
             payload = json.loads(message.data)
+            validator = validators.get(channel.topic)
+            error = next(iter(validator.iter_errors(payload)), None) if validator else None
+            if error is not None:
+                problems.append(f"{channel.topic} message {message.sequence}: {error.message} at {list(error.path)}")
             if channel.topic == "/plan/params":
                 ease_steps = payload.get("ease_steps", 1)
             if message.log_time < last_time.get(channel.topic, 0):
@@ -75,6 +93,10 @@ def main() -> int:
             problems.append(f"no kokone.session metadata (found {metadata})")
 
     n = args.poses
+    # A dynamic walk streams one frame per pose, and its ZMPs are drawn on /scene with each tick
+    # (every pose but the first) and the footsteps once.
+    frames_per_pose = 1 if args.dynamic else ease_steps
+    scenes = 2 * n if args.dynamic else n
     expected = {
         "/robot/description": 1,
         "/ssc32/calibration": 1,
@@ -82,11 +104,13 @@ def main() -> int:
         "/plan/targets": n,
         "/ik/solution": 2 * n,
         # The start frame (the neutral stance, no move time), then each pose's eased moves.
-        "/ssc32/command": 1 + ease_steps * n,
+        "/ssc32/command": 1 + frames_per_pose * n,
         "/tf": n,
-        "/scene": n,
+        "/scene": scenes,
         "/joint_states": n,
     }
+    if args.dynamic:
+        expected.update({"/plan/footsteps": 1, "/plan/zmp": n - 1, "/plan/com": n - 1})
     for topic, want in expected.items():
         if counts[topic] != want:
             problems.append(f"{topic}: {counts[topic]} messages, expected {want}")

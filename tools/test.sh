@@ -13,7 +13,7 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/kokone-target}"
 cargo test --release --workspace --locked
 
-python3 -c 'import mcap, yourdfpy, mujoco, scipy' 2>/dev/null || python3 -m pip install --quiet --disable-pip-version-check 'mcap==1.6.0' 'yourdfpy==0.0.60' 'mujoco==3.3.0' 'scipy==1.17.1'
+python3 -c 'import mcap, yourdfpy, mujoco, scipy, jsonschema' 2>/dev/null || python3 -m pip install --quiet --disable-pip-version-check 'mcap==1.6.0' 'yourdfpy==0.0.60' 'mujoco==3.3.0' 'scipy==1.17.1' 'jsonschema==4.26.0'
 # Debian packages: rsvg-convert renders the SVGs, tmux gives the keyboard check a terminal.
 need_deb() {
   command -v "$1" >/dev/null && return 0
@@ -34,6 +34,12 @@ python3 tools/check_mcap.py "$scratch/walk.mcap" --poses 25 --ga
 bash tools/check_foxglove.sh "$scratch/walk.mcap"
 python3 tools/check_urdf.py "$kokone"
 bash tools/check_rrd.sh "$kokone" "$scratch/walk.mcap"
+# The dynamic walk's recording (4 steps: the hip lowered, then 161 ticks of 20 ms), with its
+# footsteps, ZMPs and centre of mass, through the same readers.
+"$kokone" walk --gait zmp --steps 4 --solver analytic --out "$scratch/zmp.mcap" > /dev/null
+python3 tools/check_mcap.py "$scratch/zmp.mcap" --poses 162 --dynamic
+bash tools/check_foxglove.sh "$scratch/zmp.mcap"
+bash tools/check_rrd.sh "$kokone" "$scratch/zmp.mcap"
 bash tools/check_keyboard.sh "$kokone" recordings/walk-analytic.mcap
 for golden in recordings/*.mcap; do bash tools/check_recover.sh "$kokone" "$golden"; done
 # The simulator against MuJoCo: the sanity cases (the stance held, tilted 5° and 20° at the start,
@@ -53,7 +59,9 @@ python3 tools/check_sim_mujoco.py "$scratch"/sim-*.mcap recordings/sim-*.mcap
 # The ZMP preview controller against scipy's Riccati solver.
 python3 tools/check_preview.py "$kokone"
 "$kokone" plot "$scratch/walk.mcap" --out "$scratch/plots" > /dev/null
-for svg in "$scratch"/plots/*.svg; do
+"$kokone" plot "$scratch/zmp.mcap" --out "$scratch/plots-zmp" > /dev/null
+test -f "$scratch/plots-zmp/zmp.svg"
+for svg in "$scratch"/plots/*.svg "$scratch"/plots-zmp/*.svg; do
   rsvg-convert "$svg" -o "${svg%.svg}.png"
 done
-echo "rendered $(ls "$scratch"/plots/*.png | wc -l) SVG pictures with rsvg-convert"
+echo "rendered $(ls "$scratch"/plots/*.png "$scratch"/plots-zmp/*.png | wc -l) SVG pictures with rsvg-convert"

@@ -8,7 +8,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::GaitError;
-use kokone_model::Side;
+use kokone_model::{Robot, Side};
+use nalgebra::Isometry3;
 
 /// What the user asks of the walk.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -60,6 +61,13 @@ pub struct Footstep {
     pub position_m: [f64; 2],
     /// When it is down from, s (0 for the starting feet).
     pub down_from_s: f64,
+}
+
+/// The foot frame, level and facing forward, whose sole centre is at `sole_centre_m` (x, y on
+/// the floor, z its height above it): where a footstep's foot is.
+pub fn world_from_foot(robot: &Robot, sole_centre_m: [f64; 3]) -> Isometry3<f64> {
+    let sole = robot.description().foot.sole_centre_in_foot_m;
+    Isometry3::translation(sole_centre_m[0] - sole[0], sole_centre_m[1] - sole[1], sole_centre_m[2])
 }
 
 /// Time on both feet before the first step and after the last: the preview controller starts

@@ -84,6 +84,8 @@ pub struct ZmpTick {
     pub multibody_margin_m: f64,
     /// The cart-table centre of mass, m (x, y, z).
     pub com_m: [f64; 3],
+    /// Its velocity, m/s (x, y).
+    pub com_velocity_m_s: [f64; 2],
     /// The whole robot's centre of mass with the hip placed, m.
     pub robot_com_m: [f64; 3],
     /// Which feet carry the robot.
@@ -124,10 +126,8 @@ pub fn plan_zmp_walk(robot: &Robot, params: &ZmpWalkParams) -> Result<ZmpWalk, G
     params.validate()?;
     let (steps, total_s) = footsteps::plan_footsteps(&params.footsteps)?;
     let period = params.period_s;
-    let foot = &robot.description().foot;
-    let sole = foot.sole_centre_in_foot_m;
     let neutral = [robot.leg(Side::Right).neutral(), robot.leg(Side::Left).neutral()];
-    let foot_at = |p: [f64; 3]| Isometry3::translation(p[0] - sole[0], p[1] - sole[1], p[2]);
+    let foot_at = |p: [f64; 3]| footsteps::world_from_foot(robot, p);
     let start_feet = [steps[0].position_m, steps[1].position_m].map(|p| foot_at([p[0], p[1], 0.0]));
     // The whole robot's centre of mass with the hip at `hip` and the feet at `feet`.
     let assess = |hip: &Isometry3<f64>, feet: &[Isometry3<f64>; 2], reference: &[LegJoints; 2], index: u32| {
@@ -224,6 +224,7 @@ pub fn plan_zmp_walk(robot: &Robot, params: &ZmpWalkParams) -> Result<ZmpWalk, G
             multibody_m: [0.0; 2],
             multibody_margin_m: 0.0,
             com_m: com_target.into(),
+            com_velocity_m_s: [x[k].com_velocity_m_s, y[k].com_velocity_m_s],
             robot_com_m: [com.x, com.y, com.z],
             support,
         });

@@ -175,3 +175,72 @@ pub struct ReplayFrame {
     /// Bytes sent.
     pub bytes_len: u32,
 }
+
+/// `/plan/footsteps` (`kokone.PlanFootsteps`), once before a dynamic walk's first pose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanFootsteps {
+    /// When the walk's first control tick starts, seconds from the session start (after the
+    /// hip is lowered).
+    pub walk_start_s: f64,
+    /// Time of one step (single and double support), s.
+    pub step_time_s: f64,
+    /// The part of a step on both feet.
+    pub double_support_fraction: f64,
+    /// The two starting feet, then one per step.
+    pub footsteps: Vec<PlannedFootstep>,
+}
+
+/// One footstep of `/plan/footsteps`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannedFootstep {
+    /// 0: the two feet where they start (both listed); then 1, 2, … one per step.
+    pub index: u32,
+    /// Which foot.
+    pub side: Side,
+    /// Its sole centre on the floor, world frame, m (x forward, y left).
+    pub position_m: [f64; 2],
+    /// The sole's outline on the floor, counter-clockwise, m.
+    pub sole_polygon_m: Vec<[f64; 2]>,
+    /// When it is down from, seconds from the session start.
+    pub down_from_s: f64,
+}
+
+/// `/plan/zmp` (`kokone.PlanZmp`), once per control tick of a dynamic walk: the zero-moment
+/// point asked for, the cart-table model's, and the full multibody model's, on the floor in the
+/// world frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanZmp {
+    /// The pose this tick is (its `/plan/targets`).
+    pub pose_index: u32,
+    /// Seconds from the session start.
+    pub time_s: f64,
+    /// Which feet carry the robot.
+    pub support: Support,
+    /// The reference ZMP, m (x, y).
+    pub reference_m: [f64; 2],
+    /// The cart-table model's ZMP, m.
+    pub cart_m: [f64; 2],
+    /// The ZMP of every link's mass moving as planned, m.
+    pub multibody_m: [f64; 2],
+    /// Signed distance from the multibody ZMP to the support polygon's edge, m (inside > 0).
+    pub multibody_margin_m: f64,
+}
+
+/// `/plan/com` (`kokone.PlanCom`), once per control tick of a dynamic walk.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanCom {
+    /// The pose this tick is (its `/plan/targets`).
+    pub pose_index: u32,
+    /// Seconds from the session start.
+    pub time_s: f64,
+    /// The cart-table centre of mass (preview control's output), world frame, m.
+    pub cart_m: [f64; 3],
+    /// Its velocity, m/s (x, y).
+    pub cart_velocity_m_s: [f64; 2],
+    /// The whole robot's centre of mass with the hip placed for it, world frame, m.
+    pub robot_m: [f64; 3],
+}

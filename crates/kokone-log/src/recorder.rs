@@ -1,5 +1,6 @@
 //! The recorder: one MCAP file per session, zstd chunks, JSON messages with `jsonschema`
-//! schemas, every channel declared up front but the simulator's (declared when first written).
+//! schemas, every channel declared up front but the simulator's and the dynamic walk's
+//! (declared when first written).
 
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
@@ -63,7 +64,7 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(Recorder { writer, channel_ids, sequence: 0, messages: BTreeMap::new() })
     }
 
-    /// Declares a channel not declared up front (the simulator's), with its schema.
+    /// Declares a channel not declared up front ([`Topic::LATE`]), with its schema.
     fn declare(&mut self, topic: Topic) -> Result<u16, LogError> {
         let schema_id = self
             .writer

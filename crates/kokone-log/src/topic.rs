@@ -30,6 +30,9 @@ on_topic! {
     crate::foxglove::SceneUpdate => Scene,
     crate::foxglove::JointStates => JointStates,
     crate::foxglove::Log => Log,
+    crate::messages::PlanFootsteps => PlanFootsteps,
+    crate::messages::PlanZmp => PlanZmp,
+    crate::messages::PlanCom => PlanCom,
 }
 
 /// Every channel of a recording.
@@ -69,6 +72,12 @@ pub enum Topic {
     SimTf,
     /// `/sim/verdict`, once at the end of a simulated session.
     SimVerdict,
+    /// `/plan/footsteps`, once (only in dynamic walks).
+    PlanFootsteps,
+    /// `/plan/zmp`, per control tick (only in dynamic walks).
+    PlanZmp,
+    /// `/plan/com`, per control tick (only in dynamic walks).
+    PlanCom,
 }
 
 impl Topic {
@@ -110,6 +119,9 @@ impl Topic {
             Topic::SimState => "/sim/state",
             Topic::SimTf => "/sim/tf",
             Topic::SimVerdict => "/sim/verdict",
+            Topic::PlanFootsteps => "/plan/footsteps",
+            Topic::PlanZmp => "/plan/zmp",
+            Topic::PlanCom => "/plan/com",
         }
     }
 
@@ -117,9 +129,17 @@ impl Topic {
     /// simulator has none of them.
     pub const SIM: [Topic; 3] = [Topic::SimState, Topic::SimTf, Topic::SimVerdict];
 
+    /// The dynamic walk's topics: declared when first written, so a recording of any other
+    /// plan has none of them.
+    pub const DYNAMIC: [Topic; 3] = [Topic::PlanFootsteps, Topic::PlanZmp, Topic::PlanCom];
+
+    /// The topics declared when first written.
+    pub const LATE: [Topic; 6] =
+        [Topic::SimState, Topic::SimTf, Topic::SimVerdict, Topic::PlanFootsteps, Topic::PlanZmp, Topic::PlanCom];
+
     /// The topic with this name.
     pub fn from_name(name: &str) -> Option<Topic> {
-        Topic::ALL.into_iter().chain(Topic::SIM).find(|t| t.name() == name)
+        Topic::ALL.into_iter().chain(Topic::LATE).find(|t| t.name() == name)
     }
 
     /// The schema's name in the recording.
@@ -141,6 +161,9 @@ impl Topic {
             Topic::SimState => "kokone.SimState",
             Topic::SimTf => "foxglove.FrameTransforms",
             Topic::SimVerdict => "kokone.SimVerdict",
+            Topic::PlanFootsteps => "kokone.PlanFootsteps",
+            Topic::PlanZmp => "kokone.PlanZmp",
+            Topic::PlanCom => "kokone.PlanCom",
         }
     }
 
@@ -163,6 +186,9 @@ impl Topic {
             Topic::SimState => "sim-state.schema.json",
             Topic::SimTf => "foxglove/FrameTransforms.schema.json",
             Topic::SimVerdict => "sim-verdict.schema.json",
+            Topic::PlanFootsteps => "plan-footsteps.schema.json",
+            Topic::PlanZmp => "plan-zmp.schema.json",
+            Topic::PlanCom => "plan-com.schema.json",
         }
     }
 
@@ -190,6 +216,9 @@ impl Topic {
             Topic::SimState => schema!("sim-state.schema.json"),
             Topic::SimTf => schema!("foxglove/FrameTransforms.schema.json"),
             Topic::SimVerdict => schema!("sim-verdict.schema.json"),
+            Topic::PlanFootsteps => schema!("plan-footsteps.schema.json"),
+            Topic::PlanZmp => schema!("plan-zmp.schema.json"),
+            Topic::PlanCom => schema!("plan-com.schema.json"),
         }
     }
 }

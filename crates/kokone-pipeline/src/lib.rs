@@ -27,7 +27,7 @@ pub mod replay;
 mod session;
 
 pub use params::{PlanParams, PlanSource, SolverName};
-pub use present::{plan_target, robot_messages};
+pub use present::{DynamicWalk, plan_target, robot_messages};
 pub use session::{DryRun, Header, Session, dry_run};
 
 use kokone_ga::{GaOptions, GenerationReport};

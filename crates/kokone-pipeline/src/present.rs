@@ -1,14 +1,15 @@
-//! How a session looks in Foxglove and in the plan's own channel: `/plan/targets` and the
-//! Foxglove-schema `/joint_states`, `/tf` and `/scene` of a pose. Pure: messages from a pose.
+//! How a session looks in Foxglove and in the plan's own channels: `/plan/targets` and the
+//! Foxglove-schema `/joint_states`, `/tf` and `/scene` of a pose, and a dynamic walk's
+//! `/plan/footsteps`, `/plan/zmp` and `/plan/com`. Pure: messages from the plan.
 
 use std::collections::BTreeMap;
 
-use kokone_gait::PlannedPose;
+use kokone_gait::{PlannedPose, ZmpTick, ZmpWalk, ZmpWalkParams};
 use kokone_log::foxglove::{
     self, Color, FrameTransform, FrameTransforms, JointState, JointStates, LinePrimitive, SceneEntity, SceneUpdate,
     SizedPrimitive, TextPrimitive, Time,
 };
-use kokone_log::messages::PlanTarget;
+use kokone_log::messages::{PlanCom, PlanFootsteps, PlanTarget, PlanZmp, PlannedFootstep};
 use kokone_model::frames::{self, PoseJson};
 use kokone_model::{LegJoints, Robot, Side};
 use nalgebra::{Isometry3, Point3};
@@ -175,4 +176,133 @@ pub fn robot_messages(
         text: format!("pose {} {} (margin {:.1} mm)", pose.index, pose.phase, s.margin_m * 1000.0),
     });
     (joint_states, tf, SceneUpdate { deletions: Vec::new(), entities: vec![robot_entity, com, support, targets] })
+}
+
+/// A dynamic walk as the recording shows it: `/plan/footsteps` once, then `/plan/zmp`,
+/// `/plan/com` and a `/scene` update of the ZMPs with each tick's pose. Built once from the
+/// plan (or read back from a recording); the session writes its messages as it goes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DynamicWalk {
+    /// The footsteps.
+    pub footsteps: PlanFootsteps,
+    /// Every tick, in pose order (pose 0 lowers the hip and has none).
+    pub ticks: Vec<(PlanZmp, PlanCom)>,
+}
+
+const ORANGE: Color = Color { r: 1.0, g: 0.55, b: 0.0, a: 0.9 };
+const RIGHT_FOOT: Color = Color { r: 0.85, g: 0.3, b: 0.3, a: 0.35 };
+const LEFT_FOOT: Color = Color { r: 0.3, g: 0.45, b: 0.85, a: 0.35 };
+
+impl DynamicWalk {
+    /// The walk's footsteps and ticks, timed as the session runs its poses (each starts when
+    /// the one before has had its duration; the first tick after the pose that lowers the hip).
+    pub fn new(robot: &Robot, walk: &ZmpWalk, params: &ZmpWalkParams) -> Self {
+        let walk_start_s = walk.poses.first().map_or(0.0, |p| p.duration_s);
+        let footsteps = walk
+            .footsteps
+            .iter()
+            .map(|s| PlannedFootstep {
+                index: s.index,
+                side: s.side,
+                position_m: s.position_m,
+                sole_polygon_m: kokone_gait::stability::sole_corners(
+                    robot,
+                    &kokone_gait::footsteps::world_from_foot(robot, [s.position_m[0], s.position_m[1], 0.0]),
+                )
+                .to_vec(),
+                down_from_s: if s.down_from_s > 0.0 { walk_start_s + s.down_from_s } else { 0.0 },
+            })
+            .collect();
+        let mut start_s = 0.0;
+        let mut ticks = Vec::with_capacity(walk.ticks.len());
+        for pose in &walk.poses {
+            if let Some(tick) = (pose.index as usize).checked_sub(1).and_then(|k| walk.ticks.get(k)) {
+                ticks.push(tick_messages(pose.index, tick, start_s));
+            }
+            start_s += pose.duration_s;
+        }
+        DynamicWalk {
+            footsteps: PlanFootsteps {
+                walk_start_s,
+                step_time_s: params.footsteps.step_time_s,
+                double_support_fraction: params.footsteps.double_support_fraction,
+                footsteps,
+            },
+            ticks,
+        }
+    }
+
+    /// The tick that is pose `pose_index`, if any.
+    pub fn tick(&self, pose_index: u32) -> Option<&(PlanZmp, PlanCom)> {
+        (pose_index as usize).checked_sub(1).and_then(|k| self.ticks.get(k)).filter(|(z, _)| z.pose_index == pose_index)
+    }
+
+    /// The footsteps drawn on the floor (one flat box each, red right, blue left), with the
+    /// reference ZMP's path (green) and the cart's centre of mass path (blue) over the whole
+    /// walk, stamped `t`.
+    pub fn footsteps_scene(&self, robot: &Robot, t: u64) -> SceneUpdate {
+        let time = Time::from_nanos(t);
+        let d = &robot.description().foot;
+        let mut entity = SceneEntity::new(time, frames::WORLD, "footsteps");
+        entity.cubes = self
+            .footsteps
+            .footsteps
+            .iter()
+            .map(|s| SizedPrimitive {
+                pose: fox_pose(&Isometry3::translation(s.position_m[0], s.position_m[1], 0.0005)),
+                size: v3(d.length_m, d.width_m, 0.001),
+                color: if s.side == Side::Right { RIGHT_FOOT } else { LEFT_FOOT },
+            })
+            .collect();
+        let path = |points: Vec<foxglove::Vector3>, color: Color| LinePrimitive {
+            line_type: 0,
+            pose: foxglove::Pose::identity(),
+            thickness: 0.0015,
+            scale_invariant: false,
+            points,
+            color,
+            colors: Vec::new(),
+            indices: Vec::new(),
+        };
+        entity.lines = vec![
+            path(self.ticks.iter().map(|(z, _)| v3(z.reference_m[0], z.reference_m[1], 0.001)).collect(), GREEN),
+            path(self.ticks.iter().map(|(_, c)| v3(c.cart_m[0], c.cart_m[1], 0.001)).collect(), BLUE),
+        ];
+        SceneUpdate { deletions: Vec::new(), entities: vec![entity] }
+    }
+
+    /// A tick's `/scene`: the reference ZMP green, the cart-table ZMP blue, the multibody ZMP
+    /// orange, discs on the floor, stamped `t`.
+    pub fn tick_scene(zmp: &PlanZmp, t: u64) -> SceneUpdate {
+        let disc = |p: [f64; 2], color: Color| SizedPrimitive {
+            pose: fox_pose(&Isometry3::translation(p[0], p[1], 0.001)),
+            size: v3(0.008, 0.008, 0.002),
+            color,
+        };
+        let mut entity = SceneEntity::new(Time::from_nanos(t), frames::WORLD, "zmp");
+        entity.spheres = vec![disc(zmp.reference_m, GREEN), disc(zmp.cart_m, BLUE), disc(zmp.multibody_m, ORANGE)];
+        SceneUpdate { deletions: Vec::new(), entities: vec![entity] }
+    }
+}
+
+/// A tick's `/plan/zmp` and `/plan/com`, for pose `pose_index` starting at `start_s` (seconds
+/// from the session start).
+fn tick_messages(pose_index: u32, tick: &ZmpTick, start_s: f64) -> (PlanZmp, PlanCom) {
+    let zmp = PlanZmp {
+        pose_index,
+        time_s: start_s,
+        support: tick.support,
+        reference_m: tick.reference_m,
+        cart_m: tick.cart_m,
+        multibody_m: tick.multibody_m,
+        multibody_margin_m: tick.multibody_margin_m,
+    };
+    let com = PlanCom {
+        pose_index,
+        time_s: start_s,
+        cart_m: tick.com_m,
+        cart_velocity_m_s: tick.com_velocity_m_s,
+        robot_m: tick.robot_com_m,
+    };
+    (zmp, com)
 }

@@ -13,13 +13,13 @@ use std::time::Duration;
 use kokone_ga::GaOptions;
 use kokone_gait::{PlannedPose, Stability};
 use kokone_log::foxglove::LogLevel;
-use kokone_log::messages::{IkSolution, PlanTarget, ReplayFrame, Ssc32Command};
+use kokone_log::messages::{IkSolution, PlanCom, PlanFootsteps, PlanTarget, PlanZmp, ReplayFrame, Ssc32Command};
 use kokone_log::{Recorder, Recording, Topic};
 use kokone_model::{Robot, Side};
 use kokone_ssc32::{Calibration, MotionGuard, Port, Transport};
 use serde::Serialize;
 
-use crate::{Control, GivenIk, PipelineError, PlanParams, PlanSource, Solver, SolverName, log_line};
+use crate::{Control, DynamicWalk, GivenIk, PipelineError, PlanParams, PlanSource, Solver, SolverName, log_line};
 
 /// One frame to re-send.
 #[derive(Debug, Clone, PartialEq)]
@@ -353,6 +353,32 @@ fn send_all<W: Write + Seek, P: Port>(
     Ok(stats)
 }
 
+/// A dynamic walk's footsteps and ticks as recorded (`/plan/footsteps`, `/plan/zmp`,
+/// `/plan/com`), so that a re-run of the stages after the plan records them again; `None` for
+/// any other plan.
+pub fn dynamic_walk_from(rec: &Recording) -> Result<Option<DynamicWalk>, PipelineError> {
+    let Some(m) = rec.on(Topic::PlanFootsteps).next() else { return Ok(None) };
+    let footsteps: PlanFootsteps = m.decode()?;
+    let zmps: Vec<PlanZmp> = rec.on(Topic::PlanZmp).map(|m| m.decode()).collect::<Result<_, _>>()?;
+    let coms: Vec<PlanCom> = rec.on(Topic::PlanCom).map(|m| m.decode()).collect::<Result<_, _>>()?;
+    if zmps.len() != coms.len() {
+        return Err(PipelineError::Inconsistent {
+            pose_index: zmps.len().min(coms.len()) as u32,
+            problem: format!("{} /plan/zmp messages but {} /plan/com", zmps.len(), coms.len()),
+        });
+    }
+    let ticks: Vec<(PlanZmp, PlanCom)> = zmps.into_iter().zip(coms).collect();
+    for (k, (z, c)) in ticks.iter().enumerate() {
+        if z.pose_index as usize != k + 1 || c.pose_index != z.pose_index {
+            return Err(PipelineError::Inconsistent {
+                pose_index: z.pose_index,
+                problem: "dynamic-walk ticks are not poses 1, 2, 3, …".into(),
+            });
+        }
+    }
+    Ok(Some(DynamicWalk { footsteps, ticks }))
+}
+
 /// The plan as recorded on `/plan/targets` (to re-run the stages after it).
 pub fn plan_from(rec: &Recording) -> Result<Vec<PlannedPose>, PipelineError> {
     let mut plan = Vec::new();
@@ -457,6 +483,8 @@ pub struct Rerun {
     pub plan: Vec<PlannedPose>,
     /// The recorded IK stage (re-runs from `encode`).
     pub given: Option<Vec<GivenIk>>,
+    /// A dynamic walk's footsteps and ticks: re-planned, or as recorded.
+    pub dynamic: Option<DynamicWalk>,
     /// The solver.
     pub solver: Solver,
     /// The GA seed of the re-run (0 for the closed form unless given).
@@ -487,14 +515,16 @@ pub fn rerun_from(robot: &Robot, rec: &Recording, stage: Stage, choice: SolverCh
         Solver::Ga(o)
     };
     let seed = if let Solver::Ga(o) = &solver { o.seed } else { choice.seed.unwrap_or(0) };
+    let mut dynamic = None;
     let plan = match (stage, params.source, &params.walk, &params.targets) {
         (Stage::Plan, PlanSource::Walk, Some(walk), _) => kokone_gait::plan_walk(robot, walk)
             .map_err(|e| replan(format!("the recorded walk cannot be planned again: {e}")))?,
         (Stage::Plan, PlanSource::Zmp, ..) if params.zmp.is_some() => {
             let zmp = params.zmp.as_ref().ok_or_else(|| replan("no dynamic walk parameters".into()))?;
-            kokone_gait::plan_zmp_walk(robot, zmp)
-                .map_err(|e| replan(format!("the recorded dynamic walk cannot be planned again: {e}")))?
-                .poses
+            let walk = kokone_gait::plan_zmp_walk(robot, zmp)
+                .map_err(|e| replan(format!("the recorded dynamic walk cannot be planned again: {e}")))?;
+            dynamic = Some(DynamicWalk::new(robot, &walk, zmp));
+            walk.poses
         }
         (Stage::Plan, PlanSource::Targets, _, Some(file)) => {
             kokone_gait::plan_keyframes(robot, file, params.min_margin_m.unwrap_or(f64::NEG_INFINITY))
@@ -503,11 +533,14 @@ pub fn rerun_from(robot: &Robot, rec: &Recording, stage: Stage, choice: SolverCh
         (Stage::Plan, source, ..) => {
             return Err(replan(format!("/plan/params says {source:?} but holds no parameters of it")));
         }
-        (Stage::Ik | Stage::Encode, ..) => plan_from(rec)?,
+        (Stage::Ik | Stage::Encode, ..) => {
+            dynamic = dynamic_walk_from(rec)?;
+            plan_from(rec)?
+        }
     };
     let given = match stage {
         Stage::Encode => Some(ik_from(rec, plan.len())?),
         _ => None,
     };
-    Ok(Rerun { params, plan, given, solver, seed })
+    Ok(Rerun { params, plan, given, dynamic, solver, seed })
 }

@@ -46,6 +46,8 @@ pub struct Session<'a, W: Write + Seek, P: Port> {
     droop_stiffness: Option<f64>,
     /// The angles last encoded (the encoder's speed check starts from them).
     previous: Vec<(String, f64)>,
+    /// A dynamic walk's footsteps and ticks, recorded with its poses.
+    dynamic: Option<present::DynamicWalk>,
     summary: Summary,
 }
 
@@ -104,12 +106,20 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             reference: [robot.leg(Side::Right).neutral(), robot.leg(Side::Left).neutral()],
             droop_stiffness,
             previous: Vec::new(),
+            dynamic: None,
             summary: Summary { min_margin_m: f64::INFINITY, ..Summary::default() },
             config,
             recorder,
             transport,
             port_epoch,
         })
+    }
+
+    /// The plan `run` gets is a dynamic walk's: its footsteps go on `/plan/footsteps` before
+    /// the first pose, and each tick's ZMPs and centres of mass on `/plan/zmp`, `/plan/com` and
+    /// `/scene` with its pose.
+    pub fn record_dynamic_walk(&mut self, walk: present::DynamicWalk) {
+        self.dynamic = Some(walk);
     }
 
     /// Messages written so far, per topic.
@@ -151,6 +161,13 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         if let (Some(tr), Some(first), Some(last)) = (self.transport.as_mut(), plan.first(), plan.last()) {
             let travel = last.world_from_hip.translation.vector - first.world_from_hip.translation.vector;
             tr.port_mut().expect_hip_travel([travel.x, travel.y]);
+        }
+        if let Some(d) = &self.dynamic {
+            let t = self.config.base_time_ns;
+            let scene = d.footsteps_scene(self.robot, t);
+            let footsteps = d.footsteps.clone();
+            self.recorder.write(t, &footsteps)?;
+            self.recorder.write(t, &scene)?;
         }
         let mut start_s = 0.0;
         for pose in plan {
@@ -246,6 +263,11 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         }
         let t = self.ns(start_s);
         self.recorder.write(t, &present::plan_target(pose, start_s))?;
+        if let Some((zmp, com)) = self.dynamic.as_ref().and_then(|d| d.tick(pose.index)).cloned() {
+            self.recorder.write(t, &present::DynamicWalk::tick_scene(&zmp, t))?;
+            self.recorder.write(t, &zmp)?;
+            self.recorder.write(t, &com)?;
+        }
         let joints = self.solve(pose, given, t, control)?;
         let (joint_states, tf, scene) = present::robot_messages(self.robot, pose, &joints, t);
         self.recorder.write(t, &joint_states)?;

@@ -7,11 +7,14 @@
 //! - `joint-angles.svg`: the twelve leg joints over the session's time;
 //! - `simulated.svg` (recordings made with `--sim`): the hip's tilt over time against the fall
 //!   threshold, the planned and the simulated hip path, and the largest servo torque ÷ stall,
-//!   with the verdict in the title.
+//!   with the verdict in the title;
+//! - `zmp.svg` (dynamic walks): the reference, cart-table and multibody ZMPs and the centre of
+//!   mass over time, forward and sideways, with the multibody ZMP's margin to the support
+//!   polygon.
 
 use std::collections::BTreeMap;
 
-use kokone_log::messages::{GaGeneration, IkSolution, PlanTarget};
+use kokone_log::messages::{GaGeneration, IkSolution, PlanCom, PlanTarget, PlanZmp};
 use kokone_log::{Recording, Topic};
 use plotters::prelude::*;
 
@@ -59,7 +62,111 @@ pub fn plots(rec: &Recording) -> Result<Vec<(&'static str, String)>, PlotError> 
         let verdict: Option<serde_json::Value> = rec.on(Topic::SimVerdict).next().map(|m| m.decode()).transpose()?;
         out.push(("simulated.svg", simulated(&targets, &states, verdict.as_ref())?));
     }
+    let zmps: Vec<PlanZmp> = rec.on(Topic::PlanZmp).map(|m| m.decode()).collect::<Result<_, _>>()?;
+    if !zmps.is_empty() {
+        let coms: Vec<PlanCom> = rec.on(Topic::PlanCom).map(|m| m.decode()).collect::<Result<_, _>>()?;
+        out.push(("zmp.svg", zmp(&zmps, &coms)?));
+    }
     Ok(out)
+}
+
+/// The range of `points`' values, padded; `(-1, 1)` if there are none.
+fn value_range<'p>(points: impl Iterator<Item = &'p (f64, f64)>, pad: f64) -> std::ops::Range<f64> {
+    let (lo, hi) = points
+        .filter(|p| p.1.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.1), b.max(p.1)));
+    if lo.is_finite() { (lo - pad)..(hi + pad) } else { -1.0..1.0 }
+}
+
+/// A panel with time on x (s).
+type TimeChart<'a, 'b> = ChartContext<
+    'a,
+    SVGBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// A time panel of `picture` on `area`: `t` on x, `y` on y described as `y_desc`.
+fn time_chart<'a, 'b>(
+    picture: &'static str,
+    area: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    t: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    y_desc: &str,
+) -> Result<TimeChart<'a, 'b>, PlotError> {
+    let mut chart = ChartBuilder::on(area)
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(t, y)
+        .map_err(draw_error(picture))?;
+    chart.configure_mesh().x_desc("time (s)").y_desc(y_desc).draw().map_err(draw_error(picture))?;
+    Ok(chart)
+}
+
+/// A line of a time panel: its points, legend label, colour and width (px).
+type Line = (Vec<(f64, f64)>, &'static str, RGBAColor, u32);
+
+/// Draws each line with a legend entry, then the legend.
+fn labelled_lines<'a, 'b: 'a>(
+    picture: &'static str,
+    chart: &mut TimeChart<'a, 'b>,
+    lines: Vec<Line>,
+) -> Result<(), PlotError> {
+    for (points, label, color, width) in lines {
+        chart
+            .draw_series(LineSeries::new(points, color.stroke_width(width)))
+            .map_err(draw_error(picture))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(draw_error(picture))?;
+    Ok(())
+}
+
+fn zmp(zmps: &[PlanZmp], coms: &[PlanCom]) -> Result<String, PlotError> {
+    const P: &str = "zmp";
+    let t0 = zmps.first().map_or(0.0, |z| z.time_s);
+    let t1 = zmps.last().map_or(1.0, |z| z.time_s).max(t0 + 0.1);
+    let series = |axis: usize| -> [Vec<(f64, f64)>; 4] {
+        let of = |f: &dyn Fn(&PlanZmp) -> f64| zmps.iter().map(|z| (z.time_s, 1000.0 * f(z))).collect();
+        [
+            of(&|z| z.reference_m[axis]),
+            of(&|z| z.cart_m[axis]),
+            of(&|z| z.multibody_m[axis]),
+            coms.iter().map(|c| (c.time_s, 1000.0 * c.cart_m[axis])).collect(),
+        ]
+    };
+    let margin: Vec<(f64, f64)> = zmps.iter().map(|z| (z.time_s, 1000.0 * z.multibody_margin_m)).collect();
+    let smallest = margin.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    let title = format!("Dynamic walk: ZMP and centre of mass (smallest multibody ZMP margin {smallest:.1} mm)");
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 900)).into_drawing_area();
+        root.fill(&WHITE).map_err(draw_error(P))?;
+        let root = root.titled(&title, ("sans-serif", 20)).map_err(draw_error(P))?;
+        let panels = root.split_evenly((3, 1));
+        let labels = ["reference ZMP", "cart-table ZMP", "multibody ZMP", "centre of mass (cart)"];
+        let colors: [RGBAColor; 4] = [GREEN.mix(0.9), BLUE.mix(0.9), RGBColor(255, 140, 0).mix(0.9), RED.mix(0.9)];
+        for (panel, (axis, name)) in panels.iter().zip([(0, "x, forward (mm)"), (1, "y, left (mm)")]) {
+            let lines = series(axis);
+            let range = value_range(lines.iter().flatten(), 2.0);
+            let mut chart = time_chart(P, panel, t0..t1, range, name)?;
+            let lines =
+                lines.into_iter().enumerate().map(|(k, l)| (l, labels[k], colors[k], if k == 0 { 2 } else { 1 }));
+            labelled_lines(P, &mut chart, lines.collect())?;
+        }
+        let range = value_range(margin.iter().chain(&[(t0, 0.0)]), 2.0);
+        let mut chart = time_chart(P, &panels[2], t0..t1, range, "multibody ZMP margin (mm)")?;
+        chart.draw_series(LineSeries::new(margin, RGBColor(255, 140, 0).stroke_width(2))).map_err(draw_error(P))?;
+        chart.draw_series(LineSeries::new([(t0, 0.0), (t1, 0.0)], RED)).map_err(draw_error(P))?;
+        root.present().map_err(draw_error(P))?;
+    }
+    Ok(svg)
 }
 
 fn footprints(targets: &[PlanTarget]) -> Result<String, PlotError> {
@@ -268,59 +375,18 @@ fn simulated(
         let root = root.titled(&title, ("sans-serif", 22)).map_err(draw_error(P))?;
         let panels = root.split_evenly((3, 1));
         let max_tilt = tilt.iter().map(|p| p.1).fold(50.0, f64::max);
-        let mut chart = ChartBuilder::on(&panels[0])
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(50)
-            .build_cartesian_2d(0.0..t_end, 0.0..max_tilt * 1.05)
-            .map_err(draw_error(P))?;
-        chart.configure_mesh().x_desc("time (s)").y_desc("hip tilt (°)").draw().map_err(draw_error(P))?;
+        let mut chart = time_chart(P, &panels[0], 0.0..t_end, 0.0..max_tilt * 1.05, "hip tilt (°)")?;
         chart.draw_series(LineSeries::new(tilt, BLUE.stroke_width(2))).map_err(draw_error(P))?;
         let fall = verdict.map_or(45.0, |v| num(&v["fall_tilt_rad"]).to_degrees());
         chart.draw_series(LineSeries::new([(0.0, fall), (t_end, fall)], RED)).map_err(draw_error(P))?;
         let series = [hip(0), hip(1), planned(0), planned(1)];
-        let (lo, hi) = series
-            .iter()
-            .flatten()
-            .filter(|p| p.1.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.1), b.max(p.1)));
-        let (lo, hi) = if lo.is_finite() { (lo - 1.0, hi + 1.0) } else { (-1.0, 1.0) };
-        let mut chart = ChartBuilder::on(&panels[1])
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(50)
-            .build_cartesian_2d(0.0..t_end, lo..hi)
-            .map_err(draw_error(P))?;
-        chart.configure_mesh().x_desc("time (s)").y_desc("hip (cm)").draw().map_err(draw_error(P))?;
+        let range = value_range(series.iter().flatten(), 1.0);
+        let mut chart = time_chart(P, &panels[1], 0.0..t_end, range, "hip (cm)")?;
         let labels = ["simulated x", "simulated y", "planned x (pose ends)", "planned y (pose ends)"];
         let colors: [RGBAColor; 4] = [BLUE.mix(1.0), GREEN.mix(1.0), BLUE.mix(0.4), GREEN.mix(0.4)];
-        for (k, points) in series.into_iter().enumerate() {
-            let color = colors[k];
-            let width = if k < 2 { 2 } else { 1 };
-            chart
-                .draw_series(LineSeries::new(points, color.stroke_width(width)))
-                .map_err(draw_error(P))?
-                .label(labels[k])
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(draw_error(P))?;
-        let mut chart = ChartBuilder::on(&panels[2])
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(50)
-            .build_cartesian_2d(0.0..t_end, 0.0..105.0)
-            .map_err(draw_error(P))?;
-        chart
-            .configure_mesh()
-            .x_desc("time (s)")
-            .y_desc("largest servo torque (% of stall)")
-            .draw()
-            .map_err(draw_error(P))?;
+        let lines = series.into_iter().enumerate().map(|(k, l)| (l, labels[k], colors[k], if k < 2 { 2 } else { 1 }));
+        labelled_lines(P, &mut chart, lines.collect())?;
+        let mut chart = time_chart(P, &panels[2], 0.0..t_end, 0.0..105.0, "largest servo torque (% of stall)")?;
         chart.draw_series(LineSeries::new(torque, MAGENTA.stroke_width(1))).map_err(draw_error(P))?;
         root.present().map_err(draw_error(P))?;
     }

@@ -16,12 +16,15 @@
 //! | `world/sim/hip/…` | `/sim/tf` | the simulated robot's frames, beside the planned ones |
 //! | `sim/tilt_deg`, `sim/max_torque_percent`, `sim/hip_m/{x,y,z}`, `world/sim_centre_of_pressure` | `/sim/state` | the simulated robot over time |
 //! | `sim/verdict` | `/sim/verdict` | text log |
+//! | `world/footsteps` | `/plan/footsteps` | a dynamic walk's footsteps, sole outlines (static) |
+//! | `world/scene/footsteps`, `world/scene/zmp` | `/scene` | the footsteps, the reference ZMP and cart CoM paths; each tick's three ZMPs |
+//! | `zmp/{x,y}_mm/{reference,cart,multibody,com}`, `zmp/multibody_margin_mm` | `/plan/zmp`, `/plan/com` | a dynamic walk's ZMPs and centre of mass over time |
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
 use kokone_log::foxglove::{FrameTransforms, JointStates, Log, SceneUpdate};
-use kokone_log::messages::{GaGeneration, PlanTarget, Ssc32Command};
+use kokone_log::messages::{GaGeneration, PlanCom, PlanFootsteps, PlanTarget, PlanZmp, Ssc32Command};
 use kokone_log::{Recording, Topic};
 
 /// Why an export failed.
@@ -242,6 +245,45 @@ pub fn export(rec: &Recording, path: &Path) -> Result<ExportReport, RerunError> 
                     let p = [num(&cop[0]) as f32, num(&cop[1]) as f32, 0.0];
                     stream
                         .log("world/sim_centre_of_pressure", &rerun::Points3D::new([p]).with_radii([0.004]))
+                        .map_err(rr)?;
+                }
+            }
+            Topic::PlanFootsteps => {
+                let f: PlanFootsteps = m.decode()?;
+                let strips: Vec<Vec<[f32; 3]>> = f
+                    .footsteps
+                    .iter()
+                    .map(|s| {
+                        let mut ring: Vec<[f32; 3]> =
+                            s.sole_polygon_m.iter().map(|p| [p[0] as f32, p[1] as f32, 0.0]).collect();
+                        ring.extend(ring.first().copied());
+                        ring
+                    })
+                    .collect();
+                let labels =
+                    f.footsteps.iter().map(|s| format!("step {} {} at {:.2} s", s.index, s.side, s.down_from_s));
+                stream
+                    .log_static("world/footsteps", &rerun::LineStrips3D::new(strips).with_labels(labels))
+                    .map_err(rr)?;
+            }
+            Topic::PlanZmp => {
+                let z: PlanZmp = m.decode()?;
+                for (name, p) in [("reference", z.reference_m), ("cart", z.cart_m), ("multibody", z.multibody_m)] {
+                    for (k, axis) in ["x", "y"].iter().enumerate() {
+                        stream
+                            .log(format!("zmp/{axis}_mm/{name}"), &rerun::Scalars::single(1000.0 * p[k]))
+                            .map_err(rr)?;
+                    }
+                }
+                stream
+                    .log("zmp/multibody_margin_mm", &rerun::Scalars::single(1000.0 * z.multibody_margin_m))
+                    .map_err(rr)?;
+            }
+            Topic::PlanCom => {
+                let c: PlanCom = m.decode()?;
+                for (k, axis) in ["x", "y"].iter().enumerate() {
+                    stream
+                        .log(format!("zmp/{axis}_mm/com"), &rerun::Scalars::single(1000.0 * c.cart_m[k]))
                         .map_err(rr)?;
                 }
             }

@@ -203,6 +203,7 @@ fn rerun_stages(
         port: if args.dry_run { None } else { args.port.choice(PortSpec::Emulator)? },
         progress: args.solver.progress,
         given: rerun.given.as_deref(),
+        dynamic: rerun.dynamic.as_ref(),
     };
     if args.dry_run {
         return dry_rerun(robot, calibration, &rerun.plan, &rerun.params, &setup);

@@ -9,7 +9,9 @@ use anyhow::Context;
 use kokone_gait::{PlannedPose, TargetsFile, WalkParams, ZmpWalkParams};
 use kokone_log::Topic;
 use kokone_model::Robot;
-use kokone_pipeline::{GivenIk, Header, PipelineError, PlanParams, Session, SessionConfig, Solver, Summary};
+use kokone_pipeline::{
+    DynamicWalk, GivenIk, Header, PipelineError, PlanParams, Session, SessionConfig, Solver, Summary,
+};
 use kokone_ssc32::{Calibration, Port as _, SpeedPolicy};
 
 use crate::args::{PortChoice, SendArgs};
@@ -30,6 +32,8 @@ pub struct Setup<'a> {
     pub progress: bool,
     /// The recorded IK stage, when only the stages after it are re-run.
     pub given: Option<&'a [GivenIk]>,
+    /// The plan is this dynamic walk's (its footsteps and ticks are recorded).
+    pub dynamic: Option<&'a DynamicWalk>,
 }
 
 impl Setup<'_> {
@@ -122,6 +126,9 @@ pub fn session(
     let file = std::io::BufWriter::new(out.create("recording")?);
     let mut session = Session::start(robot, calibration, config, Header::Session(&params), file, &metadata, transport)
         .with_context(|| format!("cannot write {}", out_path.display()))?;
+    if let Some(d) = s.dynamic {
+        session.record_dynamic_walk(d.clone());
+    }
     let mut control = CliControl::new(plan.len() as u64, "poses", s.progress, false)?;
     let result = session.run(plan, s.given, &mut control);
     drop(control);
@@ -179,9 +186,8 @@ fn print_summary(
     counts: &BTreeMap<Topic, u64>,
 ) -> anyhow::Result<()> {
     let total: u64 = counts.values().sum();
-    // The simulator's channels are declared when first written.
-    let simulated = counts.keys().any(|t| Topic::SIM.contains(t));
-    let declared = Topic::ALL.len() + if simulated { Topic::SIM.len() } else { 0 };
+    // The simulator's and the dynamic walk's channels are declared when first written.
+    let declared = Topic::ALL.len() + Topic::LATE.iter().filter(|t| counts.contains_key(t)).count();
     let c = kokone_gait::clearance(robot, plan);
     let clearance = if plan.len() > 1 {
         format!(

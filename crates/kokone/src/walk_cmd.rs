@@ -132,7 +132,9 @@ pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files: Fi
             ..defaults
         };
         let walk = kokone_gait::plan_zmp_walk(robot, &params).context("the dynamic walk cannot be planned")?;
-        return session::session(robot, calibration, &walk.poses, Origin::Zmp(params), &s.setup()?, files);
+        let dynamic = kokone_pipeline::DynamicWalk::new(robot, &walk, &params);
+        let setup = Setup { dynamic: Some(&dynamic), ..s.setup()? };
+        return session::session(robot, calibration, &walk.poses, Origin::Zmp(params), &setup, files);
     }
     let params = WalkParams {
         step_length_m: args.step_length_m,
@@ -173,6 +175,7 @@ impl SessionArgs {
             port: self.port.choice(PortSpec::Emulator)?,
             progress: self.solver.progress,
             given: None,
+            dynamic: None,
         })
     }
 }
