@@ -243,3 +243,51 @@ fn bench_ga_measures_random_workspace_poses() {
     assert!(stdout.contains("| GA default | 6/6 |"), "{stdout}");
     refused(&["bench", "ga", "--workspace", "0"], "--workspace must be at least 1 pose");
 }
+
+#[test]
+fn check_passes_the_goldens_and_finds_a_flipped_byte_with_exit_3() {
+    let golden = common::golden("walk-analytic.mcap");
+    let out = kokone(&["check", &golden]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stdout));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("sound: 902 records"));
+    let dir = common::scratch("check");
+    let broken = dir.join("broken.mcap");
+    let mut bytes = std::fs::read(&golden).unwrap();
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 0x40;
+    std::fs::write(&broken, &bytes).unwrap();
+    let out = kokone(&["check", "--json", broken.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(3));
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(!report["findings"].as_array().unwrap().is_empty(), "{report}");
+    refused(&["check", "/nonexistent.mcap"], "/nonexistent.mcap");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn cut_writes_a_slice_by_time_and_topic_and_refuses_a_range_outside_the_file() {
+    let dir = common::scratch("cut");
+    let slice = dir.join("slice.mcap");
+    let golden = common::golden("walk-zmp.mcap");
+    let stdout =
+        common::ok(&["cut", &golden, slice.to_str().unwrap(), "--start", "1", "--end", "2", "--exclude", "/scene,/tf"]);
+    assert!(stdout.contains("read ") && stdout.contains(" chunks"), "{stdout}");
+    let v = common::inspect(&slice);
+    let channels = v["channels"].as_array().unwrap();
+    assert!(channels.iter().all(|c| c["topic"] != "/scene" && c["topic"] != "/tf"), "{v}");
+    // 50 ticks of 20 ms in [1 s, 2 s).
+    let zmp = channels.iter().find(|c| c["topic"] == "/plan/zmp").unwrap();
+    assert_eq!(zmp["messages"], 50, "{zmp}");
+    assert_eq!(kokone(&["check", slice.to_str().unwrap()]).status.code(), Some(0));
+    refused(
+        &["cut", &golden, slice.to_str().unwrap(), "--start", "10"],
+        "not a range inside the recording (0 to 4.220 s)",
+    );
+    refused(
+        &["cut", &golden, slice.to_str().unwrap(), "--topics", "/plan/zmpp"],
+        "no channel of the recording matches \"/plan/zmpp\"",
+    );
+    refused(&["cut", &golden, &golden], "also an input");
+    refused(&["diff", &golden, &golden, "--topics", "/nope"], "no channel of the recording matches");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -19,12 +19,43 @@ pub enum LogError {
         /// What went wrong.
         cause: String,
     },
+    /// The file lacks the index a command reads it by.
+    #[error("the recording cannot be read by its index: {what}; `kokone recover` writes an indexed copy")]
+    NoIndex {
+        /// What is missing.
+        what: String,
+    },
+    /// A time range outside the recording.
+    #[error("{}", cut_range_text(*start_s, *end_s, *duration_s))]
+    CutRange {
+        /// Start, seconds from the first message.
+        start_s: f64,
+        /// End.
+        end_s: f64,
+        /// The recording's length.
+        duration_s: f64,
+    },
+    /// A topic pattern that names no channel.
+    #[error("no channel of the recording matches {pattern:?}; its channels: {topics}")]
+    NoSuchTopic {
+        /// The pattern.
+        pattern: String,
+        /// The recording's topics.
+        topics: String,
+    },
     /// The file is not an MCAP recording, or not a Kokone one.
     #[error("{what}; is it a Kokone .mcap recording?")]
     NotARecording {
         /// What is wrong.
         what: String,
     },
+}
+
+fn cut_range_text(start_s: f64, end_s: f64, duration_s: f64) -> String {
+    let end = if end_s == f64::INFINITY { "the end".to_string() } else { format!("{end_s} s") };
+    format!(
+        "--start {start_s} s to {end} is not a range inside the recording (0 to {duration_s:.3} s): give 0 ≤ start < end, the start within the recording"
+    )
 }
 
 pub(crate) fn mcap_error(context: &str) -> impl FnOnce(mcap::McapError) -> LogError + '_ {

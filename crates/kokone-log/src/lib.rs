@@ -14,6 +14,8 @@
 //!
 //! No files are opened here: the binary hands the recorder its output.
 
+pub mod check;
+pub mod cut;
 pub mod diff;
 mod error;
 pub mod foxglove;

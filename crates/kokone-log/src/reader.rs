@@ -140,6 +140,20 @@ impl Recording {
         self.messages.iter().filter(move |m| m.topic == topic.name())
     }
 
+    /// Keeps only the channels and messages `filter` takes.
+    pub fn retain_topics(&mut self, filter: &crate::cut::TopicFilter) {
+        self.channels.retain(|_, c| filter.matches(&c.topic));
+        self.messages.retain(|m| filter.matches(&m.topic));
+    }
+
+    /// The topics of its channels, sorted, once each.
+    pub fn topics(&self) -> Vec<&str> {
+        let mut topics: Vec<&str> = self.channels.values().map(|c| c.topic.as_str()).collect();
+        topics.sort_unstable();
+        topics.dedup();
+        topics
+    }
+
     /// Whether the file is finished and nothing in it was damaged.
     pub fn is_sound(&self) -> bool {
         self.complete && self.damage.is_empty()
@@ -227,7 +241,7 @@ pub fn read(bytes: &[u8]) -> Result<Recording, LogError> {
 }
 
 /// Opcode and length of the record at `pos`, if 9 bytes are there.
-fn record_at(bytes: &[u8], pos: usize) -> Option<(u8, u64)> {
+pub(crate) fn record_at(bytes: &[u8], pos: usize) -> Option<(u8, u64)> {
     let head = bytes.get(pos..pos.checked_add(9)?)?;
     let mut len = [0u8; 8];
     len.copy_from_slice(&head[1..9]);
@@ -235,7 +249,7 @@ fn record_at(bytes: &[u8], pos: usize) -> Option<(u8, u64)> {
 }
 
 /// The body of a record of `len` bytes at `pos`, if it lies inside the file and the limit.
-fn body_at(bytes: &[u8], pos: usize, len: u64) -> Option<&[u8]> {
+pub(crate) fn body_at(bytes: &[u8], pos: usize, len: u64) -> Option<&[u8]> {
     if len > MAX_RECORD_BYTES {
         return None;
     }
@@ -319,7 +333,7 @@ fn lengths_fit(opcode: u8, body: &[u8]) -> bool {
 }
 
 /// Parses a record whose lengths were checked first.
-fn parse(opcode: u8, body: &[u8]) -> Result<Record<'_>, String> {
+pub(crate) fn parse(opcode: u8, body: &[u8]) -> Result<Record<'_>, String> {
     if !lengths_fit(opcode, body) {
         return Err(format!("a record (opcode 0x{opcode:02x}) holds a length that overruns it"));
     }
@@ -338,7 +352,7 @@ fn chunk_len(bytes: &[u8], pos: usize) -> Option<u64> {
 }
 
 /// Decompresses and checks a chunk; `Err` says why it cannot be used.
-fn chunk_content(header: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
+pub(crate) fn chunk_content(header: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
     if header.uncompressed_size > MAX_RECORD_BYTES {
         return Err(format!("chunk claims {} uncompressed bytes", header.uncompressed_size));
     }

@@ -3,27 +3,17 @@
 //! which chunks hold which messages is read with the `mcap` crate's own summary reader, not
 //! with Kokone's.
 
+mod common;
+
+use common::goldens;
+
 use std::io::Cursor;
-use std::path::PathBuf;
 
 use kokone_log::Recording;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 const CASES_PER_FILE: usize = 500;
-
-fn goldens() -> Vec<(String, Vec<u8>)> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../recordings");
-    let mut out: Vec<(String, Vec<u8>)> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
-        .collect();
-    out.sort();
-    assert!(out.len() >= 4, "the golden recordings are there");
-    out
-}
 
 /// Each chunk's byte range and the sequence numbers of its messages, by the `mcap` crate.
 fn chunks(bytes: &[u8]) -> Vec<(std::ops::Range<usize>, Vec<u32>)> {

@@ -28,7 +28,7 @@ mod session;
 
 pub use params::{PlanParams, PlanSource, SolverName};
 pub use present::{DynamicWalk, plan_target, robot_messages};
-pub use session::{DryRun, Header, Session, dry_run};
+pub use session::{DryRun, Header, LATE_S, Session, dry_run};
 
 use kokone_ga::{GaOptions, GenerationReport};
 use kokone_gait::PlannedPose;
@@ -122,6 +122,15 @@ pub trait Control {
     /// paused). Walks do not pause: their poses are a statically stable sequence in time.
     fn paused(&mut self) -> bool {
         false
+    }
+    /// Polled by a paused replay: `true` sends the next frame now and stays paused (one frame
+    /// per `true`).
+    fn step(&mut self) -> bool {
+        false
+    }
+    /// Polled by a replay: the speed the user set on top of its `--rate` (1: as scheduled).
+    fn speed(&mut self) -> f64 {
+        1.0
     }
     /// Every GA generation, for a progress display.
     fn generation(&mut self, _report: &GenerationReport) {}
@@ -286,6 +295,10 @@ pub struct Summary {
     pub rx_bytes: u64,
     /// Session time at the end, seconds.
     pub duration_s: f64,
+    /// A streamed session's send times against the schedule (with a port).
+    pub send_jitter: Option<replay::Jitter>,
+    /// Streamed frames sent more than [`LATE_S`] after their due time.
+    pub late_frames: u32,
 }
 
 impl Summary {
@@ -309,10 +322,12 @@ impl Summary {
         } else {
             format!("closed-form IK: worst foot error {:.2e} m\n", self.worst_position_error_m)
         };
-        text + &format!(
-            "SSC-32: {} frames, {} bytes sent, {} received\n",
-            self.frames_sent, self.tx_bytes, self.rx_bytes
-        )
+        text +=
+            &format!("SSC-32: {} frames, {} bytes sent, {} received\n", self.frames_sent, self.tx_bytes, self.rx_bytes);
+        if let Some(jitter) = &self.send_jitter {
+            text += &format!("streamed: {jitter}; {} late (> {:.0} ms)\n", self.late_frames, LATE_S * 1e3);
+        }
+        text
     }
 }
 

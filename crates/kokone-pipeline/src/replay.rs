@@ -284,26 +284,50 @@ fn send_all<W: Write + Seek, P: Port>(
 ) -> Result<Jitter, PipelineError> {
     let mut jitters = JitterStats::default();
     let ns = |s: f64| base_time_ns + (s.max(0.0) * 1e9).round() as u64;
+    // The replay's clock (the port's, less the time held paused: every log time is on it) and
+    // where the schedule is on it: at `anchor_clock_s` the schedule was at `anchor_due_s`, and
+    // it advances at `speed` (the keys' speed, on top of `--rate`, which the schedule holds).
+    let (mut anchor_clock_s, mut anchor_due_s, mut speed) = (0.0f64, 0.0f64, 1.0f64);
     for Scheduled { pass, due_s, frame } in schedule.iter() {
         let index = frame.pose_index;
+        let mut stepped = false;
         // Wait for the frame's time, holding while paused (the schedule moves with the pause).
         // Compared in whole nanoseconds, so that every wait makes progress.
-        let due = Duration::try_from_secs_f64(due_s.max(0.0)).unwrap_or(Duration::MAX);
         loop {
+            let clock_s = transport.port().now().saturating_sub(*epoch).as_secs_f64();
             if control.should_stop() {
                 return Err(PipelineError::Interrupted { pose: index });
             }
+            let wanted = control.speed();
+            if wanted != speed && wanted.is_finite() && wanted > 0.0 {
+                anchor_due_s += (clock_s - anchor_clock_s) * speed;
+                anchor_clock_s = clock_s;
+                speed = wanted;
+                let line = format!("replay speed ×{speed:.2} (on top of --rate) from pose {index}");
+                log_line(recorder, ns(clock_s), LogLevel::Info, &line)?;
+            }
             if control.paused() {
                 // Hold; the schedule resumes where it stopped. The pause is on /log.
-                let at = transport.port().now().saturating_sub(*epoch).as_secs_f64();
+                let at = clock_s;
                 log_line(recorder, ns(at), LogLevel::Info, &format!("replay paused before pose {index}"))?;
                 recorder.flush()?;
                 let before = transport.port().now();
-                while control.paused() && !control.should_stop() {
-                    transport.pause(Duration::from_millis(20));
+                while control.paused() && !control.should_stop() && !stepped {
+                    if control.step() {
+                        stepped = true;
+                    } else {
+                        transport.pause(Duration::from_millis(20));
+                    }
                 }
                 let held = transport.port().now().saturating_sub(before);
                 *epoch += held;
+                if stepped {
+                    // The next frame goes now; the schedule goes on from it.
+                    anchor_clock_s = at;
+                    anchor_due_s = due_s;
+                    log_line(recorder, ns(at), LogLevel::Info, &format!("replay stepped to pose {index}"))?;
+                    break;
+                }
                 log_line(
                     recorder,
                     ns(at),
@@ -312,6 +336,8 @@ fn send_all<W: Write + Seek, P: Port>(
                 )?;
                 continue;
             }
+            let due_clock_s = anchor_clock_s + (due_s - anchor_due_s) / speed;
+            let due = Duration::try_from_secs_f64(due_clock_s.max(0.0)).unwrap_or(Duration::MAX);
             let now = transport.port().now().saturating_sub(*epoch);
             if now >= due {
                 break;
@@ -322,17 +348,18 @@ fn send_all<W: Write + Seek, P: Port>(
                 recorder.flush()?;
             }
         }
+        let due_clock_s = anchor_clock_s + (due_s - anchor_due_s) / speed;
         let sent_s = transport.port().now().saturating_sub(*epoch).as_secs_f64();
         transport.send(frame.command.ascii.as_bytes()).map_err(|error| PipelineError::Ssc32 { pose: index, error })?;
-        recorder.write(ns(due_s), &frame.command)?;
-        let jitter_s = sent_s - due_s;
+        recorder.write(ns(due_clock_s), &frame.command)?;
+        let jitter_s = sent_s - due_clock_s;
         jitters.add(jitter_s);
         recorder.write(
             ns(sent_s),
             &ReplayFrame {
                 pose_index: index,
                 loop_index: pass,
-                scheduled_s: due_s,
+                scheduled_s: due_clock_s,
                 sent_s,
                 jitter_s,
                 bytes_len: u32::try_from(frame.command.ascii.len()).unwrap_or(u32::MAX),
@@ -342,7 +369,8 @@ fn send_all<W: Write + Seek, P: Port>(
         control.frame_sent();
     }
     // Let the last move finish before the replay ends.
-    let end = Duration::try_from_secs_f64(schedule.end_s()).unwrap_or(Duration::MAX);
+    let end_clock_s = anchor_clock_s + (schedule.end_s() - anchor_due_s) / speed;
+    let end = Duration::try_from_secs_f64(end_clock_s.max(0.0)).unwrap_or(Duration::MAX);
     let now = transport.port().now().saturating_sub(*epoch);
     if end > now {
         transport.pause(end - now);

@@ -19,7 +19,7 @@ use kokone_model::frames;
 use kokone_model::{LegJoints, Robot, Side};
 use kokone_ssc32::{Calibration, EncodeOptions, EncodedFrame, Port, Transport};
 
-use crate::replay::{self, Jitter, Schedule};
+use crate::replay::{self, Jitter, JitterStats, Schedule};
 use crate::{Control, GivenIk, PipelineError, PlanParams, SessionConfig, Solver, Summary, ga_seed, log_line, present};
 
 /// What a recording says about itself before its first pose.
@@ -48,8 +48,20 @@ pub struct Session<'a, W: Write + Seek, P: Port> {
     previous: Vec<(String, f64)>,
     /// A dynamic walk's footsteps and ticks, recorded with its poses.
     dynamic: Option<present::DynamicWalk>,
+    /// How late each frame went out (sent − due).
+    jitter: JitterStats,
     summary: Summary,
 }
+
+/// A streamed frame sent later than this after its due time is late (on `/log`).
+pub const LATE_S: f64 = 1e-3;
+
+/// Late frames reported one by one on `/log`; the rest are counted in the session's last line.
+const LATE_FRAMES_LOGGED: u32 = 20;
+
+/// A wait's remainder below which the recording is not flushed any more (a flush could make the
+/// frame late).
+const NO_FLUSH_BEFORE: Duration = Duration::from_millis(5);
 
 impl<W: Write + Seek, P: Port> std::fmt::Debug for Session<'_, W, P> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -107,6 +119,7 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             droop_stiffness,
             previous: Vec::new(),
             dynamic: None,
+            jitter: JitterStats::default(),
             summary: Summary { min_margin_m: f64::INFINITY, ..Summary::default() },
             config,
             recorder,
@@ -196,6 +209,14 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             self.drain()?;
         }
         self.summary.duration_s = start_s;
+        if self.config.stream && self.transport.is_some() {
+            let jitter = self.jitter.summary();
+            let late = self.summary.late_frames;
+            let line = format!("streamed {} frames: {jitter}; {late} late (> {:.0} ms)", jitter.frames, LATE_S * 1e3);
+            let t = self.ns(start_s);
+            log_line(&mut self.recorder, t, if late > 0 { LogLevel::Warning } else { LogLevel::Info }, &line)?;
+            self.summary.send_jitter = Some(jitter);
+        }
         if self.summary.min_margin_m == f64::INFINITY {
             self.summary.min_margin_m = 0.0;
         }
@@ -472,8 +493,23 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         }
         let ssc = |error| PipelineError::Ssc32 { pose: pose_index, error };
         self.wait_until(Duration::from_secs_f64(at_s), pose_index, control)?;
+        let sent_s = self.transport_mut()?.port().now().saturating_sub(self.port_epoch).as_secs_f64();
         self.transport_mut()?.send(&encoded.bytes).map_err(ssc)?;
         self.summary.frames_sent += 1;
+        // The streamed ticks' punctuality: not the start frame nor the first pose's, which
+        // wait for the board to finish the start frame.
+        if self.config.stream && end_s.is_none() && self.summary.poses_done > 0 {
+            let late_s = sent_s - at_s;
+            self.jitter.add(late_s);
+            if late_s > LATE_S {
+                self.summary.late_frames += 1;
+                if self.summary.late_frames <= LATE_FRAMES_LOGGED {
+                    let t = self.ns(sent_s);
+                    let line = format!("pose {pose_index}: frame sent {:.3} ms late", late_s * 1e3);
+                    log_line(&mut self.recorder, t, LogLevel::Warning, &line)?;
+                }
+            }
+        }
         self.drain()?;
         if let Some(end_s) = end_s {
             self.wait_until(Duration::from_secs_f64(end_s), pose_index, control)?;
@@ -488,7 +524,8 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
     }
 
     /// Waits on the port clock until `until` (since the session's start), flushing the
-    /// recording at least every `flush_interval`.
+    /// recording at least every `flush_interval` but not in the last [`NO_FLUSH_BEFORE`] (the
+    /// port's own wait ends on time: see [`kokone_ssc32::transport::SPIN_BEFORE`]).
     fn wait_until(&mut self, until: Duration, pose: u32, control: &mut dyn Control) -> Result<(), PipelineError> {
         let (epoch, flush_interval) = (self.port_epoch, self.config.flush_interval);
         loop {
@@ -500,7 +537,12 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             if control.should_stop() {
                 return Err(PipelineError::Interrupted { pose });
             }
-            tr.pause((until - now).min(flush_interval));
+            let left = until - now;
+            if left <= NO_FLUSH_BEFORE {
+                tr.pause(left);
+                continue;
+            }
+            tr.pause((left - NO_FLUSH_BEFORE).min(flush_interval));
             self.drain()?;
             self.recorder.flush()?;
         }

@@ -278,6 +278,25 @@ pub struct SendArgs {
 /// Board moves per pose when `--ease-steps` is not given (walk and run).
 pub const DEFAULT_EASE_STEPS: u32 = 8;
 
+/// Which channels a command on recordings takes (a topic, or a prefix ending in `*`).
+#[derive(Debug, Clone, Default, Args)]
+pub struct TopicArgs {
+    /// Only these topics (comma-separated or repeated; `/sim/*` takes every topic starting
+    /// `/sim/`); default: all.
+    #[arg(long, value_name = "TOPIC", value_delimiter = ',')]
+    pub topics: Vec<String>,
+    /// Leave these topics out (same patterns).
+    #[arg(long, value_name = "TOPIC", value_delimiter = ',')]
+    pub exclude: Vec<String>,
+}
+
+impl TopicArgs {
+    /// The filter.
+    pub fn filter(&self) -> kokone_log::cut::TopicFilter {
+        kokone_log::cut::TopicFilter { include: self.topics.clone(), exclude: self.exclude.clone() }
+    }
+}
+
 /// The recording a command writes.
 #[derive(Debug, Clone, Args)]
 pub struct OutArgs {

@@ -1,5 +1,7 @@
 //! The binary's one handler of Ctrl-C and SIGTERM, and the controls of running sessions: a
-//! progress bar for walks, the keyboard (space pauses, q stops) for replays.
+//! progress bar for walks, the keyboard for replays as `ros2 bag play` has it (space pauses
+//! and resumes, → sends one frame while paused, ↑/↓ make it 10% faster or slower, q stops),
+//! shown on the progress line.
 
 use std::io::IsTerminal;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -52,18 +54,57 @@ pub struct CliControl {
     bar: ProgressBar,
     keys: bool,
     paused: bool,
+    /// → presses not yet taken by the replay.
+    steps: u32,
+    /// The speed the keys set (1: as scheduled).
+    speed: f64,
 }
 
+/// One ↑ or ↓: 10% faster or slower, as `ros2 bag play`.
+const SPEED_STEP: f64 = 1.1;
+/// The speeds the keys reach.
+const SPEED_RANGE: std::ops::RangeInclusive<f64> = 0.0625..=16.0;
+
 impl CliControl {
-    /// A control with a progress bar over `total` poses or frames.
+    /// A control with a progress bar over `total` poses or frames (elapsed and remaining
+    /// time shown); with `keyboard`, the replay keys, starting paused if `start_paused`.
     pub fn new(total: u64, unit: &str, progress: bool, keyboard: bool) -> anyhow::Result<CliControl> {
+        Self::with_keys(total, unit, progress, keyboard, false)
+    }
+
+    /// [`CliControl::new`] for a replay that may start paused.
+    pub fn with_keys(
+        total: u64,
+        unit: &str,
+        progress: bool,
+        keyboard: bool,
+        start_paused: bool,
+    ) -> anyhow::Result<CliControl> {
         let stop = stop_flag()?;
-        let bar = bar(total, &format!("{{bar:30}} {{pos}}/{{len}} {unit} {{msg}}"), progress);
+        let template = format!("{{bar:30}} {{pos}}/{{len}} {unit} {{elapsed_precise}} elapsed, {{eta}} left {{msg}}");
+        let bar = bar(total, &template, progress);
         let keys = keyboard && std::io::stdin().is_terminal() && crossterm::terminal::enable_raw_mode().is_ok();
-        if keys {
-            io::info("space pauses and resumes, q stops");
+        if start_paused && !keys {
+            anyhow::bail!("--start-paused needs a terminal on stdin: its keys resume the replay");
         }
-        Ok(CliControl { stop, bar, keys, paused: false })
+        if keys {
+            io::info("space pauses and resumes, → sends one frame while paused, ↑/↓ 10% faster/slower, q stops");
+        }
+        let control = CliControl { stop, bar, keys, paused: start_paused, steps: 0, speed: 1.0 };
+        control.show();
+        Ok(control)
+    }
+
+    /// The keys' state on the progress line.
+    fn show(&self) {
+        let mut msg = String::new();
+        if self.paused {
+            msg += "PAUSED (space resumes, → one frame)";
+        }
+        if self.speed != 1.0 {
+            msg += &format!(" speed ×{:.2}", self.speed);
+        }
+        self.bar.set_message(msg);
     }
 
     /// One GA generation done (a solve's own progress, as `ik` shows it).
@@ -80,12 +121,20 @@ impl CliControl {
             {
                 match k.code {
                     KeyCode::Char(' ') => self.paused = !self.paused,
+                    KeyCode::Right if self.paused => self.steps += 1,
+                    KeyCode::Up => {
+                        self.speed = (self.speed * SPEED_STEP).clamp(*SPEED_RANGE.start(), *SPEED_RANGE.end())
+                    }
+                    KeyCode::Down => {
+                        self.speed = (self.speed / SPEED_STEP).clamp(*SPEED_RANGE.start(), *SPEED_RANGE.end())
+                    }
                     KeyCode::Char('q') | KeyCode::Esc => self.stop.store(true, Ordering::SeqCst),
                     KeyCode::Char('c') if k.modifiers.contains(KeyModifiers::CONTROL) => {
                         self.stop.store(true, Ordering::SeqCst)
                     }
                     _ => {}
                 }
+                self.show();
             }
         }
     }
@@ -109,6 +158,18 @@ impl Control for CliControl {
     fn paused(&mut self) -> bool {
         self.poll_keys();
         self.paused
+    }
+
+    fn step(&mut self) -> bool {
+        self.poll_keys();
+        let step = self.steps > 0;
+        self.steps = self.steps.saturating_sub(1);
+        step
+    }
+
+    fn speed(&mut self) -> f64 {
+        self.poll_keys();
+        self.speed
     }
 
     fn generation(&mut self, r: &GenerationReport) {

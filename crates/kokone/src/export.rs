@@ -6,9 +6,14 @@ use anyhow::Context;
 
 use crate::io::{self, Output};
 
-/// Exports the recording `input` into the prepared output `out`, and says so.
-pub fn rerun_file(input: &Path, out: Output) -> anyhow::Result<()> {
-    let rec = io::read_recording(input)?;
+/// Exports the recording `input` (the topics `topics` takes) into the prepared output `out`,
+/// and says so.
+pub fn rerun_file(input: &Path, out: Output, topics: &kokone_log::cut::TopicFilter) -> anyhow::Result<()> {
+    let mut rec = io::read_recording(input)?;
+    if !topics.is_everything() {
+        topics.check(&rec.topics()).with_context(|| format!("cannot export {}", input.display()))?;
+        rec.retain_topics(topics);
+    }
     if rec.messages.is_empty() {
         anyhow::bail!("{} holds no complete message: nothing to export", input.display());
     }

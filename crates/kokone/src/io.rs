@@ -73,11 +73,11 @@ pub fn error(message: &str) {
 /// The largest JSON document (robot description, calibration, targets file) read.
 const JSON_MAX_BYTES: u64 = 16 << 20;
 /// The largest recording read.
-const RECORDING_MAX_BYTES: u64 = 4 << 30;
+pub const RECORDING_MAX_BYTES: u64 = 4 << 30;
 
 /// Reads `path` (`name` in messages): a regular file of at most `limit` bytes, even if it grows
 /// while it is read.
-fn read_input(path: &Path, name: &str, limit: u64) -> anyhow::Result<Vec<u8>> {
+pub fn read_input(path: &Path, name: &str, limit: u64) -> anyhow::Result<Vec<u8>> {
     let cannot = || format!("cannot read {name}");
     let meta = std::fs::metadata(path).with_context(cannot)?;
     if !meta.is_file() {

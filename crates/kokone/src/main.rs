@@ -57,6 +57,13 @@ enum Command {
     Run(walk_cmd::RunArgs),
     /// Print a recording's channels, message counts, time range, damage and session metadata.
     Inspect(recording_cmd::InspectArgs),
+    /// Check a recording record by record: CRCs, indexes against the data, time order,
+    /// schemas (what `mcap doctor` checks, and every message against its schema); exit 0
+    /// sound, 3 problems found.
+    Check(recording_cmd::CheckArgs),
+    /// Write a slice of a recording (by time, and topic) to a new file, reading only the chunks
+    /// the slice needs through the chunk index.
+    Cut(recording_cmd::CutArgs),
     /// Re-send a recording's SSC-32 frames on their schedule, or re-run its stages (--from).
     Replay(replay_cmd::ReplayArgs),
     /// Compare two recordings channel by channel (exit 0 equal, 1 different, 2 error).
@@ -126,6 +133,8 @@ enum ExportCommand {
         input: PathBuf,
         /// The .rrd file to write.
         output: PathBuf,
+        #[command(flatten)]
+        topics: args::TopicArgs,
     },
 }
 
@@ -199,13 +208,17 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             io::print_json(&gains)
         }
         Command::Plot { file, out } => recording_cmd::plot(file, out, files()),
-        Command::Export(ExportCommand::Rerun { input, output }) => recording_cmd::export_rerun(input, output, files()),
+        Command::Export(ExportCommand::Rerun { input, output, topics }) => {
+            recording_cmd::export_rerun(input, output, topics, files())
+        }
         Command::Urdf { out } => kinematics::write_urdf(&robot, out.as_deref(), files()),
         Command::Calibration => io::print_json(calibration()?.file()),
         Command::Emulator(args) => ssc32_cmd::emulator(args),
         Command::Walk(args) => walk_cmd::walk(&robot, &calibration()?, args, files()),
         Command::Run(args) => walk_cmd::run(&robot, &calibration()?, args, files()),
         Command::Inspect(args) => recording_cmd::inspect(args),
+        Command::Check(args) => recording_cmd::check(args),
+        Command::Cut(args) => recording_cmd::cut(args, files()),
         Command::Replay(args) => replay_cmd::replay(&robot, &calibration()?, args, files()),
         Command::Diff(args) => recording_cmd::diff(args),
         Command::Recover(args) => recording_cmd::recover(args, files()),

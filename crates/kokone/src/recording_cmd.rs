@@ -1,4 +1,5 @@
-//! Commands on recording files: `inspect`, `diff`, `recover`, `plot`, `export rerun`.
+//! Commands on recording files: `inspect`, `check`, `cut`, `diff`, `recover`, `plot`,
+//! `export rerun`.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -7,6 +8,7 @@ use anyhow::Context;
 use clap::Args;
 use kokone_log::summary::Summary;
 
+use crate::args::TopicArgs;
 use crate::io::{self, Files, Written};
 
 /// Prints a recording's channels, message counts, time range and session metadata.
@@ -29,6 +31,82 @@ pub fn inspect(args: &InspectArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Checks a recording record by record (see `kokone_log::check`).
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// The recording.
+    file: PathBuf,
+    /// Print JSON instead of text (every finding).
+    #[arg(long)]
+    json: bool,
+    /// Findings printed as text at most.
+    #[arg(long, default_value_t = 20)]
+    max_findings: usize,
+}
+
+/// Exit code of `check` when the file has problems.
+const CHECK_PROBLEMS: u8 = 3;
+
+pub fn check(args: &CheckArgs) -> anyhow::Result<ExitCode> {
+    let bytes = io::read_input(&args.file, &args.file.display().to_string(), io::RECORDING_MAX_BYTES)?;
+    let report = kokone_log::check::check(&bytes);
+    if args.json {
+        io::print_json(&report)?;
+    } else {
+        io::print(&report.text(&args.file.display().to_string(), args.max_findings))?;
+    }
+    Ok(if report.is_sound() { ExitCode::SUCCESS } else { ExitCode::from(CHECK_PROBLEMS) })
+}
+
+/// A slice of a recording by time and topic, read through its chunk index.
+#[derive(Debug, Args)]
+pub struct CutArgs {
+    /// The recording to cut from.
+    input: PathBuf,
+    /// The slice to write.
+    output: PathBuf,
+    /// Start of the slice, seconds from the recording's first message.
+    #[arg(long, default_value_t = 0.0)]
+    start: f64,
+    /// End of the slice (exclusive), seconds from the recording's first message; default: its
+    /// end.
+    #[arg(long)]
+    end: Option<f64>,
+    #[command(flatten)]
+    topics: TopicArgs,
+}
+
+pub fn cut(args: &CutArgs, files: Files) -> anyhow::Result<ExitCode> {
+    let mut files = files.and_reading(&args.input);
+    let out = files.output(&args.output, Written::AtTheEnd)?;
+    let input = std::fs::File::open(&args.input)
+        .with_context(|| format!("cannot open {}; check the path", args.input.display()))?;
+    let file = std::io::BufWriter::new(out.create("slice")?);
+    let end = args.end.unwrap_or(f64::INFINITY);
+    let (written, report) =
+        kokone_log::cut::cut(std::io::BufReader::new(input), file, args.start, end, &args.topics.filter())
+            .with_context(|| format!("cannot cut {}", args.input.display()))?;
+    written
+        .into_inner()
+        .map_err(|e| e.into_error())
+        .and_then(|f| f.sync_all())
+        .with_context(|| format!("cannot write {}", args.output.display()))?;
+    out.commit()?;
+    io::print(&format!(
+        "{}: {} messages on {} channels from {:.3} s to {}; read {} of {} chunks, {} of {} bytes\n",
+        args.output.display(),
+        report.messages,
+        report.channels,
+        args.start,
+        args.end.map_or("the end".to_string(), |e| format!("{e:.3} s")),
+        report.chunks_read,
+        report.chunks_total,
+        report.bytes_read,
+        report.input_bytes
+    ))?;
+    Ok(ExitCode::SUCCESS)
+}
+
 /// Compares two recordings channel by channel; exit 0 equal, 1 different, 2 error.
 #[derive(Debug, Args)]
 pub struct DiffArgs {
@@ -42,14 +120,26 @@ pub struct DiffArgs {
     /// Print JSON.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    topics: TopicArgs,
 }
 
 pub fn diff(args: &DiffArgs) -> anyhow::Result<ExitCode> {
     if !(args.tolerance.is_finite() && args.tolerance >= 0.0) {
         anyhow::bail!("--tolerance {} must be a non-negative number", kokone_model::Num(args.tolerance));
     }
-    let a = io::read_recording(&args.a)?;
-    let b = io::read_recording(&args.b)?;
+    let mut a = io::read_recording(&args.a)?;
+    let mut b = io::read_recording(&args.b)?;
+    let filter = args.topics.filter();
+    if !filter.is_everything() {
+        let mut topics = a.topics();
+        topics.extend(b.topics());
+        topics.sort_unstable();
+        topics.dedup();
+        filter.check(&topics)?;
+        a.retain_topics(&filter);
+        b.retain_topics(&filter);
+    }
     let report = kokone_log::diff::diff(&a, &b, args.tolerance);
     let code = if report.equal() { ExitCode::SUCCESS } else { ExitCode::from(1) };
     if args.json {
@@ -115,9 +205,9 @@ pub fn plot(file: &Path, out_dir: &Path, files: Files) -> anyhow::Result<ExitCod
 }
 
 /// `kokone export rerun`: the recording as a rerun `.rrd`.
-pub fn export_rerun(input: &Path, output: &Path, files: Files) -> anyhow::Result<ExitCode> {
+pub fn export_rerun(input: &Path, output: &Path, topics: &TopicArgs, files: Files) -> anyhow::Result<ExitCode> {
     let mut files = files.and_reading(input);
     let out = files.output(output, Written::AtTheEnd)?;
-    crate::export::rerun_file(input, out)?;
+    crate::export::rerun_file(input, out, &topics.filter())?;
     Ok(ExitCode::SUCCESS)
 }

@@ -34,7 +34,9 @@ pub enum StageArg {
 ///
 /// Every frame is checked first against the current calibration (channels, pulse limits, the
 /// servos' rated speed); a recording made with another robot description or calibration is
-/// refused unless --force. With a terminal on stdin, space pauses and resumes, q stops.
+/// refused unless --force. With a terminal on stdin, as `ros2 bag play`: space pauses and
+/// resumes, → sends the next frame while paused, ↑/↓ make the replay 10% faster/slower (the
+/// frames keep their move times; speed changes are on /log), q stops.
 #[derive(Debug, Args)]
 pub struct ReplayArgs {
     /// The recording.
@@ -58,6 +60,9 @@ pub struct ReplayArgs {
     /// Print what would be sent; open no port, send nothing, write nothing.
     #[arg(long)]
     dry_run: bool,
+    /// Start paused (space starts it, → sends one frame at a time); needs a terminal.
+    #[arg(long, conflicts_with_all = ["from", "dry_run"])]
+    start_paused: bool,
     /// Replay a recording made with another robot description or calibration.
     #[arg(long)]
     force: bool,
@@ -134,6 +139,9 @@ fn resend(
         anyhow::bail!("no frame of {} lies between --start {} and --end", args.file.display(), args.start);
     }
     schedule.check(calibration).with_context(|| format!("{} is not replayed", args.file.display()))?;
+    if args.start_paused && !std::io::IsTerminal::is_terminal(&std::io::stdin()) {
+        anyhow::bail!("--start-paused needs a terminal on stdin (its keys resume the replay); nothing was sent");
+    }
     if args.dry_run {
         io::print_lines(schedule.iter().map(|s| frame_line(&s)))?;
         io::print(&format!("dry run: {} frames would be sent; nothing was sent\n", schedule.len()))?;
@@ -153,7 +161,7 @@ fn resend(
     let file = std::io::BufWriter::new(out.create("recording")?);
     let mut session = Session::start(robot, calibration, config, Header::Replay(rec), file, &metadata, Some(transport))
         .with_context(|| format!("cannot write {}", out_path.display()))?;
-    let mut control = CliControl::new(schedule.len(), "frames", args.solver.progress, true)?;
+    let mut control = CliControl::with_keys(schedule.len(), "frames", args.solver.progress, true, args.start_paused)?;
     let result = session.replay(&schedule, &mut control);
     drop(control);
     let (_, transport) = session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;

@@ -136,7 +136,7 @@ pub fn session(
     let (_, transport) = session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
     out.commit()?;
     if let Some(rrd) = rrd {
-        crate::export::rerun_file(&out_path, rrd)?;
+        crate::export::rerun_file(&out_path, rrd, &kokone_log::cut::TopicFilter::default())?;
     }
     let port = transport.as_ref().map(|t| t.port().as_ref());
     let code = ended(result, &out_path, |summary| {

@@ -1,0 +1,107 @@
+//! `kokone_log::check`: every golden recording is sound; a flipped byte, a truncation, a broken
+//! index, an out-of-order message and a message its schema refuses are each found. Where the
+//! damage lies is read with the `mcap` crate's own summary reader.
+
+mod common;
+
+use common::{golden, goldens};
+
+use std::collections::BTreeMap;
+use std::io::Cursor;
+
+use kokone_log::Recorder;
+use kokone_log::check::{CheckReport, check};
+use kokone_log::foxglove::{Log, LogLevel, Time};
+
+fn found(report: &CheckReport, needle: &str) -> bool {
+    report.findings.iter().any(|f| f.what.contains(needle))
+}
+
+#[test]
+fn every_golden_recording_is_sound_and_every_message_validated() {
+    for (name, bytes) in goldens() {
+        let report = check(&bytes);
+        assert!(report.is_sound(), "{name}: {}", report.text(&name, 20));
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        let stats = summary.stats.unwrap();
+        assert_eq!(report.messages, stats.message_count, "{name}");
+        assert_eq!(report.validated, stats.message_count, "{name}: every message against its schema");
+        assert_eq!(report.chunks, summary.chunk_indexes.len() as u64, "{name}");
+    }
+}
+
+#[test]
+fn a_flipped_byte_in_a_chunk_is_found_by_its_crc() {
+    let mut bytes = golden("walk-analytic.mcap");
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let chunk = &summary.chunk_indexes[1];
+    let at = (chunk.chunk_start_offset + chunk.chunk_length / 2) as usize;
+    bytes[at] ^= 0x10;
+    let report = check(&bytes);
+    assert!(!report.is_sound());
+    let f = report.findings.iter().find(|f| f.offset == Some(chunk.chunk_start_offset)).expect("the chunk is named");
+    assert!(f.what.contains("zstd") || f.what.contains("CRC"), "{f:?}");
+    assert!(found(&report, "data section's CRC"), "{}", report.text("walk", 20));
+}
+
+#[test]
+fn a_truncated_file_is_found() {
+    let bytes = golden("walk-analytic.mcap");
+    for cut in [bytes.len() - 3, bytes.len() / 2, 100] {
+        let report = check(&bytes[..cut]);
+        assert!(found(&report, "truncated"), "cut at {cut}: {}", report.text("walk", 20));
+    }
+    assert!(found(&check(b"not an mcap file"), "magic"));
+}
+
+#[test]
+fn a_broken_index_is_found() {
+    let bytes = golden("walk-ga-seed1.mcap");
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let chunk = summary.chunk_indexes.iter().find(|c| !c.message_index_offsets.is_empty()).unwrap();
+    // The first message index after the chunk: its first entry's offset (after the record
+    // header, the channel id and the entries' byte length, then the entry's log time).
+    let (_, &index_at) = chunk.message_index_offsets.iter().next().unwrap();
+    let entry_offset = index_at as usize + 9 + 2 + 4 + 8;
+    let mut broken = bytes.clone();
+    broken[entry_offset] ^= 0x01;
+    let report = check(&broken);
+    assert!(found(&report, "message index of channel"), "{}", report.text("walk", 20));
+    // A chunk index that names the wrong start time.
+    let summary_start = {
+        let footer_at = bytes.len() - 8 - 29;
+        u64::from_le_bytes(bytes[footer_at + 9..footer_at + 17].try_into().unwrap()) as usize
+    };
+    let index_record = (summary_start..bytes.len() - 9)
+        .find(|&p| {
+            bytes[p] == 0x08
+                && u64::from_le_bytes(bytes[p + 9 + 16..p + 9 + 24].try_into().unwrap()) == chunk.chunk_start_offset
+        })
+        .expect("the chunk's index record");
+    let mut broken = bytes.clone();
+    broken[index_record + 9] ^= 0x01; // message_start_time
+    let report = check(&broken);
+    assert!(found(&report, "message start time"), "{}", report.text("walk", 20));
+    assert!(found(&report, "summary's CRC"), "{}", report.text("walk", 20));
+}
+
+#[test]
+fn an_out_of_order_message_and_a_message_its_schema_refuses_are_found() {
+    let mut recorder = Recorder::new(Cursor::new(Vec::new()), &BTreeMap::new()).unwrap();
+    let log = |t: u64, text: &str| Log::new(Time::from_nanos(t), LogLevel::Info, text);
+    recorder.write(2_000, &log(2_000, "second")).unwrap();
+    recorder.write(1_000, &log(1_000, "first, written after the second")).unwrap();
+    // A /log message with a level Foxglove's schema does not have.
+    recorder
+        .write_raw(
+            kokone_log::Topic::Log,
+            3_000,
+            br#"{"timestamp":{"sec":0,"nsec":3000},"level":"loud","message":"x","name":"k","file":"","line":0}"#,
+        )
+        .unwrap();
+    let bytes = recorder.finish().unwrap().into_inner();
+    let report = check(&bytes);
+    assert!(found(&report, "out of time order"), "{}", report.text("made", 20));
+    assert!(found(&report, "does not match its schema"), "{}", report.text("made", 20));
+    assert_eq!(report.findings.len(), 2, "{}", report.text("made", 20));
+}
