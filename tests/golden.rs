@@ -29,6 +29,8 @@ const GOLDEN: &[(&str, &[&str], i32)] = &[
         &["run", "--sim", "--solver", "analytic", "--targets", "@targets/arms-and-head.json"],
         0,
     ),
+    // The dynamic walk in the simulator: 2 steps, streamed, stands.
+    ("sim-walk-zmp.mcap", &["walk", "--gait", "zmp", "--steps", "2", "--solver", "analytic", "--sim"], 0),
     (
         "sim-fall-example-3.mcap",
         &["run", "--sim", "--solver", "analytic", "--allow-unstable", "--targets", "@targets/thesis-example-3.json"],

@@ -183,6 +183,10 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             self.recorder.write(t, &scene)?;
         }
         let mut start_s = 0.0;
+        // A streamed plan's poses (20 ms ticks) are flushed together every `flush_interval`,
+        // not one by one (a flush ends a chunk: a chunk per tick compresses badly); any other
+        // plan's after every pose.
+        let mut flushed_s = 0.0;
         for pose in plan {
             let t = self.ns(start_s);
             let given_pose = given.and_then(|g| g.get(pose.index as usize));
@@ -195,7 +199,10 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             self.summary.poses_done += 1;
             self.summary.min_margin_m = self.summary.min_margin_m.min(pose.stability.margin_m);
             start_s += pose.duration_s;
-            self.recorder.flush()?;
+            if !self.config.stream || start_s - flushed_s >= self.config.flush_interval.as_secs_f64() - 1e-9 {
+                self.recorder.flush()?;
+                flushed_s = start_s;
+            }
             control.pose_done(pose);
         }
         if self.config.stream
@@ -544,7 +551,11 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             }
             tr.pause((left - NO_FLUSH_BEFORE).min(flush_interval));
             self.drain()?;
-            self.recorder.flush()?;
+            // A streamed session's waits are one tick long: it flushes with its poses (see
+            // `run`); a long wait flushes as it goes.
+            if !self.config.stream || left > flush_interval {
+                self.recorder.flush()?;
+            }
         }
     }
 
