@@ -291,3 +291,17 @@ fn cut_writes_a_slice_by_time_and_topic_and_refuses_a_range_outside_the_file() {
     refused(&["diff", &golden, &golden, "--topics", "/nope"], "no channel of the recording matches");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_foxglove_address_in_use_or_malformed_is_refused_before_anything_is_sent() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap().to_string();
+    let dir = common::scratch("foxglove-taken");
+    let out = dir.join("walk.mcap");
+    refused(&["walk", "--foxglove", &addr, "--out", out.to_str().unwrap()], "choose another port");
+    assert!(!out.exists(), "nothing recorded");
+    refused(&["walk", "--foxglove", "nonsense", "--out", out.to_str().unwrap()], "is not HOST:PORT");
+    refused(&["walk", "--foxglove-wait-s", "3"], "--foxglove");
+    refused(&["serve", &common::golden("walk-zmp.mcap"), "--foxglove", &addr], "choose another port");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -3,7 +3,8 @@
 # binary, every test of the workspace, then independent checks of what Kokone writes:
 # a recording read by the Python `mcap` package, its Foxglove messages validated against
 # @foxglove/schemas, the URDF's kinematics by yourdfpy, and the SVG pictures rendered by
-# rsvg-convert, its rerun export by `rerun rrd verify`, replay's keys in a tmux terminal, and
+# rsvg-convert, its rerun export by `rerun rrd verify`, replay's keys in a tmux terminal, live
+# Foxglove streaming and `kokone serve` by @foxglove/ws-protocol's client, and
 # recovered damaged goldens by the Python `mcap` package, the simulator by MuJoCo (the Python
 # `mujoco` package). Missing Python/npm/Debian packages
 # are installed.
@@ -41,6 +42,7 @@ python3 tools/check_mcap.py "$scratch/zmp.mcap" --poses 162 --dynamic
 bash tools/check_foxglove.sh "$scratch/zmp.mcap"
 bash tools/check_rrd.sh "$kokone" "$scratch/zmp.mcap"
 bash tools/check_keyboard.sh "$kokone" recordings/walk-analytic.mcap
+bash tools/check_live.sh "$kokone"
 for golden in recordings/*.mcap; do bash tools/check_recover.sh "$kokone" "$golden"; done
 # The simulator against MuJoCo: the sanity cases (the stance held, tilted 5° and 20° at the start,
 # one foot, the thesis' examples 3 and 4, the arms and head swung), the golden walks replayed

@@ -28,5 +28,5 @@ pub mod topic;
 
 pub use error::LogError;
 pub use reader::{Recording, read};
-pub use recorder::Recorder;
+pub use recorder::{Recorder, Tap};
 pub use topic::{Message, Topic};

@@ -22,6 +22,33 @@ pub(crate) fn write_options(library_note: &str) -> mcap::WriteOptions {
         .chunk_size(Some(256 * 1024))
 }
 
+/// A copy of every message a recorder writes, as it writes it (channel, log time, payload),
+/// for a live viewer. It must not wait: the recording waits for it.
+#[derive(Clone)]
+pub struct Tap(std::sync::Arc<TapFn>);
+
+/// What a tap calls: channel, log time (ns), payload.
+type TapFn = dyn Fn(Topic, u64, &[u8]) + Send + Sync;
+
+impl Tap {
+    /// A tap that calls `f` with each message.
+    pub fn new(f: impl Fn(Topic, u64, &[u8]) + Send + Sync + 'static) -> Tap {
+        Tap(std::sync::Arc::new(f))
+    }
+}
+
+impl std::fmt::Debug for Tap {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Tap")
+    }
+}
+
+impl PartialEq for Tap {
+    fn eq(&self, other: &Tap) -> bool {
+        std::sync::Arc::ptr_eq(&self.0, &other.0)
+    }
+}
+
 /// Writes a recording. Complete chunks are on disk after every [`Recorder::flush`], so a crash
 /// loses at most what was written since the last flush.
 pub struct Recorder<W: Write + Seek> {
@@ -29,6 +56,7 @@ pub struct Recorder<W: Write + Seek> {
     channel_ids: BTreeMap<Topic, u16>,
     sequence: u32,
     messages: BTreeMap<Topic, u64>,
+    tap: Option<Tap>,
 }
 
 impl<W: Write + Seek> std::fmt::Debug for Recorder<W> {
@@ -61,7 +89,7 @@ impl<W: Write + Seek> Recorder<W> {
         writer
             .write_metadata(&mcap::records::Metadata { name: SESSION_METADATA.into(), metadata: session.clone() })
             .map_err(mcap_error("metadata"))?;
-        Ok(Recorder { writer, channel_ids, sequence: 0, messages: BTreeMap::new() })
+        Ok(Recorder { writer, channel_ids, sequence: 0, messages: BTreeMap::new(), tap: None })
     }
 
     /// Declares a channel not declared up front ([`Topic::LATE`]), with its schema.
@@ -99,7 +127,16 @@ impl<W: Write + Seek> Recorder<W> {
         };
         self.sequence = self.sequence.wrapping_add(1);
         *self.messages.entry(topic).or_default() += 1;
-        self.writer.write_to_known_channel(&header, data).map_err(mcap_error("write"))
+        self.writer.write_to_known_channel(&header, data).map_err(mcap_error("write"))?;
+        if let Some(tap) = &self.tap {
+            (tap.0)(topic, log_time_ns, data);
+        }
+        Ok(())
+    }
+
+    /// Hands every message written from now on to `tap` as well.
+    pub fn set_tap(&mut self, tap: Option<Tap>) {
+        self.tap = tap;
     }
 
     /// Attaches a file (e.g. the URDF).

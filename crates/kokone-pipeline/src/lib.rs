@@ -83,6 +83,8 @@ pub struct SessionConfig {
     /// whether the last has ended (a dynamic walk's control ticks); the board is asked once, at
     /// the end. Each frame must fit the serial line within its move time.
     pub stream: bool,
+    /// A live viewer's copy of every message recorded (`kokone --foxglove`); it must not wait.
+    pub live: Option<kokone_log::Tap>,
 }
 
 /// The fraction of a move done after step `k` of `steps` along the cosine profile
@@ -108,6 +110,7 @@ impl Default for SessionConfig {
             droop_compensation: false,
             stream: false,
             ease_steps: 1,
+            live: None,
         }
     }
 }

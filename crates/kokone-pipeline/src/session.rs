@@ -90,6 +90,7 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             None
         };
         let mut recorder = Recorder::new(out, metadata)?;
+        recorder.set_tap(config.live.clone());
         let t = config.base_time_ns;
         match header {
             Header::Session(params) => {
@@ -133,6 +134,14 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
     /// `/scene` with its pose.
     pub fn record_dynamic_walk(&mut self, walk: present::DynamicWalk) {
         self.dynamic = Some(walk);
+    }
+
+    /// Writes one line on `/log` at the port's clock (or the session's start without a port):
+    /// what the binary has to say about the session (a live stream's drops).
+    pub fn log(&mut self, level: LogLevel, text: &str) -> Result<(), PipelineError> {
+        let t = self.port_ns().unwrap_or(self.config.base_time_ns);
+        log_line(&mut self.recorder, t, level, text)?;
+        Ok(())
     }
 
     /// Messages written so far, per topic.

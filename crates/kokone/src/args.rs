@@ -278,6 +278,21 @@ pub struct SendArgs {
 /// Board moves per pose when `--ease-steps` is not given (walk and run).
 pub const DEFAULT_EASE_STEPS: u32 = 8;
 
+/// Live viewers of a running session.
+#[derive(Debug, Clone, Default, Args)]
+pub struct LiveArgs {
+    /// Publish every channel live over the Foxglove WebSocket protocol as it is recorded, on
+    /// HOST:PORT (default 127.0.0.1:8765); in Foxglove: Open connection → Foxglove WebSocket.
+    /// The recording is the same with or without it; a slow or absent viewer never holds the
+    /// session (messages it could not take are counted on /log).
+    #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub foxglove: Option<String>,
+    /// With --foxglove: wait up to this many seconds for a viewer to subscribe before the
+    /// session starts (then start anyway).
+    #[arg(long, value_name = "SECONDS", requires = "foxglove", default_value_t = 0.0)]
+    pub foxglove_wait_s: f64,
+}
+
 /// Which channels a command on recordings takes (a topic, or a prefix ending in `*`).
 #[derive(Debug, Clone, Default, Args)]
 pub struct TopicArgs {

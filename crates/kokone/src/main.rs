@@ -64,6 +64,9 @@ enum Command {
     /// Write a slice of a recording (by time, and topic) to a new file, reading only the chunks
     /// the slice needs through the chunk index.
     Cut(recording_cmd::CutArgs),
+    /// Serve a recording over the Foxglove WebSocket protocol with playback control (play,
+    /// pause, seek, speed), so that Foxglove scrubs it from another machine.
+    Serve(recording_cmd::ServeArgs),
     /// Re-send a recording's SSC-32 frames on their schedule, or re-run its stages (--from).
     Replay(replay_cmd::ReplayArgs),
     /// Compare two recordings channel by channel (exit 0 equal, 1 different, 2 error).
@@ -219,6 +222,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Inspect(args) => recording_cmd::inspect(args),
         Command::Check(args) => recording_cmd::check(args),
         Command::Cut(args) => recording_cmd::cut(args, files()),
+        Command::Serve(args) => recording_cmd::serve(args),
         Command::Replay(args) => replay_cmd::replay(&robot, &calibration()?, args, files()),
         Command::Diff(args) => recording_cmd::diff(args),
         Command::Recover(args) => recording_cmd::recover(args, files()),

@@ -107,6 +107,55 @@ pub fn cut(args: &CutArgs, files: Files) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Serves a recording over the Foxglove WebSocket protocol with playback control.
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// The recording.
+    file: PathBuf,
+    /// Where to listen (in Foxglove: Open connection → Foxglove WebSocket).
+    #[arg(long, value_name = "HOST:PORT", default_value = "127.0.0.1:8765")]
+    foxglove: String,
+    /// Stop after this many seconds (default: at Ctrl-C).
+    #[arg(long, value_name = "SECONDS")]
+    duration_s: Option<f64>,
+}
+
+pub fn serve(args: &ServeArgs) -> anyhow::Result<ExitCode> {
+    let limit = match args.duration_s {
+        Some(s) if s.is_finite() && s >= 0.0 => Some(std::time::Duration::from_secs_f64(s)),
+        Some(s) => anyhow::bail!("--duration-s {s} must be a non-negative number of seconds"),
+        None => None,
+    };
+    let rec = io::read_recording(&args.file)?;
+    let messages: Vec<kokone_live::ServedMessage> = rec
+        .messages
+        .iter()
+        .filter_map(|m| {
+            Some(kokone_live::ServedMessage {
+                topic: m.kokone_topic()?,
+                log_time_ns: m.log_time_ns,
+                data: m.data.clone(),
+            })
+        })
+        .collect();
+    if messages.is_empty() {
+        anyhow::bail!("{} holds no Kokone message to serve", args.file.display());
+    }
+    let urdf = rec.attachments.iter().find(|a| a.name == "robot.urdf").and_then(|a| std::str::from_utf8(&a.data).ok());
+    let n = messages.len();
+    let mut player = kokone_live::Player::start(&args.foxglove, messages, urdf)?;
+    io::info(&format!(
+        "serving {} ({n} messages) on {}, paused at its start: open it in Foxglove (Open connection → Foxglove WebSocket) and press play; Ctrl-C stops",
+        args.file.display(),
+        player.url()
+    ));
+    let stop = crate::control::stop_flag()?;
+    let started = std::time::Instant::now();
+    player.run(&|| stop.load(std::sync::atomic::Ordering::SeqCst) || limit.is_some_and(|l| started.elapsed() >= l));
+    player.stop();
+    Ok(ExitCode::SUCCESS)
+}
+
 /// Compares two recordings channel by channel; exit 0 equal, 1 different, 2 error.
 #[derive(Debug, Args)]
 pub struct DiffArgs {

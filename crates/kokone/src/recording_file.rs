@@ -31,9 +31,29 @@ pub fn base_time_ns(port: Option<&dyn Port>) -> u64 {
 }
 
 /// The metadata every recording carries: the Kokone version, the command line, and `extra`.
+/// The command line as recorded: without the live viewers' flags, which do not change what is
+/// recorded (a session streamed to Foxglove records the same file as one that is not).
+fn command_line(args: impl Iterator<Item = String>) -> String {
+    let mut out = Vec::new();
+    let mut args = args.peekable();
+    while let Some(a) = args.next() {
+        if a == "--foxglove" || a == "--foxglove-wait-s" {
+            if args.peek().is_some_and(|next| !next.starts_with('-')) {
+                args.next();
+            }
+            continue;
+        }
+        if a.starts_with("--foxglove=") || a.starts_with("--foxglove-wait-s=") {
+            continue;
+        }
+        out.push(a);
+    }
+    out.join(" ")
+}
+
 pub fn metadata(extra: BTreeMap<String, String>) -> BTreeMap<String, String> {
     let mut metadata = extra;
     metadata.insert("kokone_version".to_string(), env!("CARGO_PKG_VERSION").to_string());
-    metadata.insert("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "));
+    metadata.insert("command_line".to_string(), command_line(std::env::args()));
     metadata
 }

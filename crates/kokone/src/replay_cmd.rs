@@ -13,7 +13,7 @@ use kokone_pipeline::replay::{self, ReplayOptions, Schedule, Scheduled, SolverCh
 use kokone_pipeline::{Header, PlanParams, Session, SessionConfig};
 use kokone_ssc32::{Calibration, PortSpec};
 
-use crate::args::{OutArgs, PortArgs, SendArgs, SolverArg, SolverArgs};
+use crate::args::{LiveArgs, OutArgs, PortArgs, SendArgs, SolverArg, SolverArgs};
 use crate::control::CliControl;
 use crate::io::{self, Files, Written};
 use crate::recording_file;
@@ -76,6 +76,8 @@ pub struct ReplayArgs {
     out: OutArgs,
     #[command(flatten)]
     port: PortArgs,
+    #[command(flatten)]
+    live: LiveArgs,
 }
 
 pub fn replay(robot: &Robot, calibration: &Calibration, args: &ReplayArgs, files: Files) -> anyhow::Result<ExitCode> {
@@ -157,13 +159,19 @@ fn resend(
     let base = recording_file::base_time_ns(Some(transport.port().as_ref()));
     let metadata =
         recording_file::metadata(BTreeMap::from([("replay_of".to_string(), args.file.display().to_string())]));
-    let config = SessionConfig { base_time_ns: base, ..SessionConfig::default() };
+    let live = session::start_live(robot, &args.live)?;
+    let config = SessionConfig {
+        base_time_ns: base,
+        live: live.as_ref().map(kokone_live::LiveServer::tap),
+        ..SessionConfig::default()
+    };
     let file = std::io::BufWriter::new(out.create("recording")?);
     let mut session = Session::start(robot, calibration, config, Header::Replay(rec), file, &metadata, Some(transport))
         .with_context(|| format!("cannot write {}", out_path.display()))?;
     let mut control = CliControl::with_keys(schedule.len(), "frames", args.solver.progress, true, args.start_paused)?;
     let result = session.replay(&schedule, &mut control);
     drop(control);
+    session::end_live(&mut session, live)?;
     let (_, transport) = session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
     out.commit()?;
     let file = args.file.display();
@@ -212,6 +220,7 @@ fn rerun_stages(
         progress: args.solver.progress,
         given: rerun.given.as_deref(),
         dynamic: rerun.dynamic.as_ref(),
+        live: args.live.clone(),
     };
     if args.dry_run {
         return dry_rerun(robot, calibration, &rerun.plan, &rerun.params, &setup);

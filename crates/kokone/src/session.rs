@@ -34,6 +34,8 @@ pub struct Setup<'a> {
     pub given: Option<&'a [GivenIk]>,
     /// The plan is this dynamic walk's (its footsteps and ticks are recorded).
     pub dynamic: Option<&'a DynamicWalk>,
+    /// Live viewers.
+    pub live: crate::args::LiveArgs,
 }
 
 impl Setup<'_> {
@@ -54,6 +56,56 @@ impl Setup<'_> {
     pub fn ease_steps(&self, recorded: Option<u32>) -> u32 {
         self.send.ease_steps.or(recorded).unwrap_or(crate::args::DEFAULT_EASE_STEPS)
     }
+}
+
+/// Starts the Foxglove server of `--foxglove ADDR`, if asked, says where it is, and waits
+/// `--foxglove-wait-s` for a viewer.
+pub fn start_live(robot: &Robot, live: &crate::args::LiveArgs) -> anyhow::Result<Option<kokone_live::LiveServer>> {
+    let Some(addr) = live.foxglove.as_deref() else { return Ok(None) };
+    if !(live.foxglove_wait_s.is_finite() && live.foxglove_wait_s >= 0.0) {
+        anyhow::bail!("--foxglove-wait-s {} must be a number of seconds ≥ 0", live.foxglove_wait_s);
+    }
+    let urdf = kokone_model::urdf::urdf(robot);
+    let server = kokone_live::LiveServer::start(addr, &urdf)?;
+    io::info(&format!("Foxglove: {} (Open connection → Foxglove WebSocket)", server.url()));
+    if live.foxglove_wait_s > 0.0 {
+        // Every channel but the URDF's: a viewer that subscribes to all it is offered.
+        let all = (kokone_log::Topic::ALL.len() + kokone_log::Topic::LATE.len()) as u64;
+        if !server.wait_for_subscriber(all, std::time::Duration::from_secs_f64(live.foxglove_wait_s)) {
+            io::info("Foxglove: no viewer subscribed to every channel in time; the session starts anyway");
+        }
+    }
+    Ok(Some(server))
+}
+
+/// Ends a live stream: what it could not publish goes on `/log` (the recording has it all).
+pub fn end_live<W: std::io::Write + std::io::Seek, P: kokone_ssc32::Port>(
+    session: &mut Session<'_, W, P>,
+    live: Option<kokone_live::LiveServer>,
+) -> anyhow::Result<()> {
+    let Some(live) = live else { return Ok(()) };
+    let dropped = live.dropped();
+    if dropped > 0 {
+        let line = format!(
+            "live stream: {dropped} messages dropped from the Foxglove stream (its queue of {} was full); the recording holds them all",
+            kokone_live::QUEUE_MESSAGES
+        );
+        session.log(kokone_log::foxglove::LogLevel::Warning, &line)?;
+    }
+    let gone = live.disconnects();
+    if gone > 0 {
+        let line = format!(
+            "live stream: {gone} Foxglove client(s) went away during the session (one that does not read is disconnected after {} messages); the recording holds every message",
+            kokone_live::CLIENT_BACKLOG_MESSAGES
+        );
+        session.log(kokone_log::foxglove::LogLevel::Warning, &line)?;
+    }
+    let report = live.finish();
+    io::info(&format!(
+        "Foxglove: {} messages published to {} client(s), {} dropped",
+        report.published, report.clients, report.dropped
+    ));
+    Ok(())
 }
 
 /// What a session's plan came from, for its `/plan/params`.
@@ -123,6 +175,8 @@ pub fn session(
         ("port".to_string(), params.port.clone()),
         ("parameters".to_string(), serde_json::to_string(&params)?),
     ]));
+    let live = start_live(robot, &s.live)?;
+    let config = SessionConfig { live: live.as_ref().map(kokone_live::LiveServer::tap), ..config };
     let file = std::io::BufWriter::new(out.create("recording")?);
     let mut session = Session::start(robot, calibration, config, Header::Session(&params), file, &metadata, transport)
         .with_context(|| format!("cannot write {}", out_path.display()))?;
@@ -132,6 +186,7 @@ pub fn session(
     let mut control = CliControl::new(plan.len() as u64, "poses", s.progress, false)?;
     let result = session.run(plan, s.given, &mut control);
     drop(control);
+    end_live(&mut session, live)?;
     let counts = session.counts().clone();
     let (_, transport) = session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
     out.commit()?;

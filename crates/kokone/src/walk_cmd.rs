@@ -12,7 +12,7 @@ use kokone_model::Robot;
 use kokone_pipeline::Solver;
 use kokone_ssc32::{Calibration, PortSpec};
 
-use crate::args::{DEFAULT_SEED, OutArgs, PortArgs, SendArgs, SolverArg, SolverArgs};
+use crate::args::{DEFAULT_SEED, LiveArgs, OutArgs, PortArgs, SendArgs, SolverArg, SolverArgs};
 use crate::io::{self, Files};
 use crate::session::{self, Origin, Setup};
 
@@ -33,6 +33,8 @@ pub struct SessionArgs {
     rrd: Option<PathBuf>,
     #[command(flatten)]
     port: PortArgs,
+    #[command(flatten)]
+    live: LiveArgs,
 }
 
 /// Which walk.
@@ -176,6 +178,7 @@ impl SessionArgs {
             progress: self.solver.progress,
             given: None,
             dynamic: None,
+            live: self.live.clone(),
         })
     }
 }

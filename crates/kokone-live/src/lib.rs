@@ -1,0 +1,561 @@
+//! Kokone over the Foxglove WebSocket protocol, through the Foxglove SDK's server:
+//!
+//! - [`LiveServer`]: a session's channels published as they are recorded. The session hands
+//!   every message to a [`kokone_log::Tap`] that only puts it on a bounded queue (a full queue
+//!   drops the message from the stream and counts it; the recording never waits); a thread
+//!   publishes the queue. The robot's URDF is on `/robot_description` for the 3D panel's URDF
+//!   layer, and the once-per-session channels are sent again to every client that subscribes.
+//! - [`Player`]: a recording served with playback control (play, pause, seek, speed), so that
+//!   Foxglove scrubs a recording served from the robot's PC.
+//!
+//! Only the `kokone` binary links this crate (the SDK brings tokio and a WebSocket stack); it
+//! opens no file: it is given messages and bytes.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use foxglove::websocket::{
+    Capability, ChannelView, Client, PlaybackCommand, PlaybackControlRequest, PlaybackState, PlaybackStatus,
+    ServerListener,
+};
+use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
+use kokone_log::Topic;
+
+/// Why a server could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    /// The address is not `HOST:PORT`.
+    #[error("--foxglove {addr:?} is not HOST:PORT (e.g. 127.0.0.1:8765)")]
+    Address {
+        /// What was given.
+        addr: String,
+    },
+    /// The server could not listen there (the port is in use, or the host is not this machine's).
+    #[error("cannot serve Foxglove on {addr}: {cause}; choose another port (--foxglove 127.0.0.1:PORT)")]
+    Bind {
+        /// Where.
+        addr: String,
+        /// The SDK's message.
+        cause: String,
+    },
+}
+
+/// The topic the URDF is published on (what Foxglove's URDF layer reads by default).
+pub const ROBOT_DESCRIPTION_TOPIC: &str = "/robot_description";
+
+const URDF_SCHEMA: &str = r#"{"title":"kokone.Urdf","description":"/robot_description: the robot's URDF, for Foxglove's URDF layer.","type":"object","properties":{"data":{"type":"string"}},"required":["data"]}"#;
+
+/// How long the server stays up after the session for connected viewers to take what is
+/// queued for them.
+pub const LINGER: Duration = Duration::from_millis(500);
+
+/// Messages waiting to be published, at most.
+pub const QUEUE_MESSAGES: usize = 8192;
+
+/// One message for the stream.
+struct Item {
+    topic: Topic,
+    log_time_ns: u64,
+    data: Vec<u8>,
+}
+
+/// What the publisher thread is sent: a message, or the end (the session's tap may outlive the
+/// server's handle on the queue).
+enum Queued {
+    Message(Item),
+    End,
+}
+
+/// What a stream did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LiveReport {
+    /// Messages published.
+    pub published: u64,
+    /// Messages dropped from the stream because its queue was full.
+    pub dropped: u64,
+    /// Clients that connected.
+    pub clients: u64,
+    /// Clients that went away (or were disconnected by the server for not reading).
+    pub disconnects: u64,
+}
+
+/// Messages the server keeps for a client that reads slowly; a client that falls further
+/// behind is disconnected by the SDK (the session goes on).
+pub const CLIENT_BACKLOG_MESSAGES: usize = 16384;
+
+/// Channels of one server, created as their first message comes, and the last message of each
+/// once-per-session channel (sent again to a client that subscribes to it).
+#[derive(Default)]
+struct Channels {
+    by_topic: BTreeMap<String, Arc<RawChannel>>,
+    latched: BTreeMap<u64, (Arc<RawChannel>, u64, Vec<u8>)>,
+}
+
+fn parse_addr(addr: &str) -> Result<(String, u16), LiveError> {
+    let bad = || LiveError::Address { addr: addr.to_string() };
+    let (host, port) = addr.rsplit_once(':').ok_or_else(bad)?;
+    let port: u16 = port.parse().map_err(|_| bad())?;
+    if host.is_empty() {
+        return Err(bad());
+    }
+    Ok((host.to_string(), port))
+}
+
+/// The channel of `topic` with its Kokone schema, created on first use.
+fn channel_for(ctx: &Arc<Context>, channels: &Mutex<Channels>, topic: Topic) -> Option<Arc<RawChannel>> {
+    let mut c = channels.lock().ok()?;
+    if let Some(ch) = c.by_topic.get(topic.name()) {
+        return Some(Arc::clone(ch));
+    }
+    let schema = Schema::new(topic.schema_name(), "jsonschema", topic.schema_text().as_bytes());
+    let ch = ctx.channel_builder(topic.name()).message_encoding("json").schema(schema).build_raw().ok()?;
+    c.by_topic.insert(topic.name().to_string(), Arc::clone(&ch));
+    Some(ch)
+}
+
+/// Counts clients and subscriptions, and sends a subscriber the once-per-session message of the
+/// channel it subscribed to.
+struct Latch {
+    channels: Arc<Mutex<Channels>>,
+    clients: Arc<AtomicU64>,
+    disconnects: Arc<AtomicU64>,
+    subscriptions: Arc<AtomicU64>,
+}
+
+impl ServerListener for Latch {
+    fn on_subscribe(&self, client: Client, channel: ChannelView) {
+        self.subscriptions.fetch_add(1, Ordering::Relaxed);
+        let latched = self.channels.lock().ok().and_then(|c| c.latched.get(&u64::from(channel.id())).cloned());
+        if let (Some((ch, t, data)), Some(sink)) = (latched, client.sink_id()) {
+            ch.log_with_meta_to_sink(&data, PartialMetadata { log_time: Some(t) }, Some(sink));
+        }
+    }
+
+    fn on_client_connect(&self) {
+        self.clients.fetch_add(1, Ordering::Relaxed);
+    }
+
+    fn on_client_disconnect(&self) {
+        self.disconnects.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+/// Whether a topic is written once per session (sent again to late subscribers).
+fn once(topic: Topic) -> bool {
+    matches!(topic, Topic::RobotDescription | Topic::Calibration | Topic::PlanParams | Topic::PlanFootsteps)
+}
+
+/// A live Foxglove server for one session.
+pub struct LiveServer {
+    handle: Option<WebSocketServerHandle>,
+    sender: Option<SyncSender<Queued>>,
+    dropped: Arc<AtomicU64>,
+    published: Arc<AtomicU64>,
+    clients: Arc<AtomicU64>,
+    disconnects: Arc<AtomicU64>,
+    subscriptions: Arc<AtomicU64>,
+    thread: Option<JoinHandle<()>>,
+    addr: String,
+}
+
+impl std::fmt::Debug for LiveServer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LiveServer").field("addr", &self.addr).finish_non_exhaustive()
+    }
+}
+
+impl LiveServer {
+    /// Starts a server on `addr` (`HOST:PORT`; port 0: any free one) that publishes `urdf` on
+    /// [`ROBOT_DESCRIPTION_TOPIC`] and whatever the [`LiveServer::tap`] is given.
+    pub fn start(addr: &str, urdf: &str) -> Result<LiveServer, LiveError> {
+        let (host, port) = parse_addr(addr)?;
+        let ctx = Context::new();
+        let channels = Arc::new(Mutex::new(Channels::default()));
+        let clients = Arc::new(AtomicU64::new(0));
+        let disconnects = Arc::new(AtomicU64::new(0));
+        let subscriptions = Arc::new(AtomicU64::new(0));
+        // Every channel a session can write, advertised before its first message, so that a
+        // client that subscribes to what it is offered misses none.
+        for topic in Topic::ALL.into_iter().chain(Topic::LATE) {
+            channel_for(&ctx, &channels, topic);
+        }
+        let listener = Arc::new(Latch {
+            channels: Arc::clone(&channels),
+            clients: Arc::clone(&clients),
+            disconnects: Arc::clone(&disconnects),
+            subscriptions: Arc::clone(&subscriptions),
+        });
+        let handle = WebSocketServer::new()
+            .name("kokone")
+            .bind(host, port)
+            .context(&ctx)
+            .listener(listener)
+            .message_backlog_size(CLIENT_BACKLOG_MESSAGES)
+            .start_blocking()
+            .map_err(|e| LiveError::Bind { addr: addr.to_string(), cause: e.to_string() })?;
+        let addr = format!("{}:{}", addr.rsplit_once(':').map_or(addr, |(h, _)| h), handle.port());
+        // The URDF, latched.
+        let urdf_json = format!(r#"{{"data":{}}}"#, json_string(urdf));
+        if let Ok(ch) = ctx
+            .channel_builder(ROBOT_DESCRIPTION_TOPIC)
+            .message_encoding("json")
+            .schema(Schema::new("kokone.Urdf", "jsonschema", URDF_SCHEMA.as_bytes()))
+            .build_raw()
+            && let Ok(mut c) = channels.lock()
+        {
+            c.latched.insert(u64::from(ch.id()), (Arc::clone(&ch), 0, urdf_json.into_bytes()));
+        }
+        let (sender, receiver) = std::sync::mpsc::sync_channel::<Queued>(QUEUE_MESSAGES);
+        let published = Arc::new(AtomicU64::new(0));
+        let thread = {
+            let published = Arc::clone(&published);
+            std::thread::Builder::new()
+                .name("kokone-foxglove".into())
+                .spawn(move || publish(&ctx, &channels, &receiver, &published))
+                .ok()
+        };
+        Ok(LiveServer {
+            handle: Some(handle),
+            sender: Some(sender),
+            dropped: Arc::new(AtomicU64::new(0)),
+            published,
+            clients,
+            disconnects,
+            subscriptions,
+            thread,
+            addr,
+        })
+    }
+
+    /// Waits until a client has subscribed to `channels` channels (and no more subscriptions
+    /// came for 200 ms), or `timeout` has passed; whether one did.
+    pub fn wait_for_subscriber(&self, channels: u64, timeout: Duration) -> bool {
+        let started = Instant::now();
+        let mut last = (0, Instant::now());
+        while started.elapsed() < timeout {
+            let n = self.subscriptions.load(Ordering::Relaxed);
+            if n != last.0 {
+                last = (n, Instant::now());
+            }
+            if n >= channels && last.1.elapsed() >= Duration::from_millis(200) {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        false
+    }
+
+    /// Clients that went away so far.
+    pub fn disconnects(&self) -> u64 {
+        self.disconnects.load(Ordering::Relaxed)
+    }
+
+    /// Where it listens: `ws://HOST:PORT`.
+    pub fn url(&self) -> String {
+        format!("ws://{}", self.addr)
+    }
+
+    /// The port it listens on.
+    pub fn port(&self) -> u16 {
+        self.handle.as_ref().map_or(0, WebSocketServerHandle::port)
+    }
+
+    /// The session's tap: queues each message for the stream, never waits; a full queue drops
+    /// the message from the stream (counted).
+    pub fn tap(&self) -> kokone_log::Tap {
+        let sender = self.sender.clone();
+        let dropped = Arc::clone(&self.dropped);
+        kokone_log::Tap::new(move |topic, log_time_ns, data| {
+            let Some(sender) = &sender else { return };
+            match sender.try_send(Queued::Message(Item { topic, log_time_ns, data: data.to_vec() })) {
+                Ok(()) => {}
+                Err(TrySendError::Full(_)) => {
+                    dropped.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(TrySendError::Disconnected(_)) => {}
+            }
+        })
+    }
+
+    /// Messages dropped from the stream so far.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Publishes what is queued, stops the server, and says what the stream did.
+    pub fn finish(mut self) -> LiveReport {
+        if let Some(sender) = self.sender.take() {
+            // Waits for room: what is queued is published first.
+            let _ = sender.send(Queued::End);
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        if let Some(h) = self.handle.take() {
+            // The SDK gives no word of a client's queue being empty, and stopping drops what is
+            // still queued: connected viewers get a moment to take the end of the session.
+            if h.client_count() > 0 {
+                std::thread::sleep(LINGER);
+            }
+            let _ = h.stop();
+        }
+        LiveReport {
+            published: self.published.load(Ordering::Relaxed),
+            dropped: self.dropped.load(Ordering::Relaxed),
+            clients: self.clients.load(Ordering::Relaxed),
+            disconnects: self.disconnects.load(Ordering::Relaxed),
+        }
+    }
+}
+
+/// Publishes every queued message until the queue closes.
+fn publish(ctx: &Arc<Context>, channels: &Mutex<Channels>, receiver: &Receiver<Queued>, published: &AtomicU64) {
+    while let Ok(Queued::Message(item)) = receiver.recv() {
+        let Some(ch) = channel_for(ctx, channels, item.topic) else { continue };
+        ch.log_with_meta(&item.data, PartialMetadata { log_time: Some(item.log_time_ns) });
+        published.fetch_add(1, Ordering::Relaxed);
+        if once(item.topic)
+            && let Ok(mut c) = channels.lock()
+        {
+            c.latched.insert(u64::from(ch.id()), (Arc::clone(&ch), item.log_time_ns, item.data));
+        }
+    }
+}
+
+/// `text` as a JSON string literal.
+fn json_string(text: &str) -> String {
+    let mut s = String::with_capacity(text.len() + 2);
+    s.push('"');
+    for c in text.chars() {
+        match c {
+            '"' => s.push_str("\\\""),
+            '\\' => s.push_str("\\\\"),
+            '\n' => s.push_str("\\n"),
+            '\r' => s.push_str("\\r"),
+            '\t' => s.push_str("\\t"),
+            c if (c as u32) < 0x20 => s.push_str(&format!("\\u{:04x}", c as u32)),
+            c => s.push(c),
+        }
+    }
+    s.push('"');
+    s
+}
+
+/// One recorded message to serve.
+#[derive(Debug, Clone)]
+pub struct ServedMessage {
+    /// Its channel.
+    pub topic: Topic,
+    /// Its log time, ns.
+    pub log_time_ns: u64,
+    /// The JSON bytes.
+    pub data: Vec<u8>,
+}
+
+/// Playback state shared between the server's listener and the player loop.
+#[derive(Debug, Clone, Copy)]
+struct Clock {
+    playing: bool,
+    speed: f64,
+    /// The recording's time at `since`.
+    at_ns: u64,
+    since: Instant,
+    /// A seek not yet acted on: where to.
+    seeked: Option<u64>,
+}
+
+impl Clock {
+    fn now_ns(&self) -> u64 {
+        if self.playing {
+            self.at_ns.saturating_add((self.since.elapsed().as_secs_f64() * self.speed * 1e9) as u64)
+        } else {
+            self.at_ns
+        }
+    }
+}
+
+struct Control {
+    clock: Arc<Mutex<Clock>>,
+    range: (u64, u64),
+}
+
+impl ServerListener for Control {
+    fn on_playback_control_request(&self, request: PlaybackControlRequest) -> Option<PlaybackState> {
+        let mut clock = self.clock.lock().ok()?;
+        let now = clock.now_ns();
+        clock.at_ns = now;
+        clock.since = Instant::now();
+        if let Some(seek) = request.seek_time {
+            clock.at_ns = seek.clamp(self.range.0, self.range.1);
+            clock.seeked = Some(clock.at_ns);
+        }
+        if request.playback_speed.is_finite() && request.playback_speed > 0.0 {
+            clock.speed = f64::from(request.playback_speed);
+        }
+        clock.playing = request.playback_command == PlaybackCommand::Play;
+        let status = if clock.playing { PlaybackStatus::Playing } else { PlaybackStatus::Paused };
+        Some(PlaybackState {
+            status,
+            current_time: clock.at_ns,
+            playback_speed: clock.speed as f32,
+            did_seek: request.seek_time.is_some(),
+            request_id: Some(request.request_id),
+        })
+    }
+}
+
+/// A recording served over the Foxglove WebSocket protocol with playback control.
+pub struct Player {
+    handle: Option<WebSocketServerHandle>,
+    /// The context the channels live in (they close with it).
+    _ctx: Arc<Context>,
+    clock: Arc<Mutex<Clock>>,
+    messages: Vec<ServedMessage>,
+    range: (u64, u64),
+    addr: String,
+    /// The URDF's channel and message, published whenever playback starts or seeks.
+    urdf: Option<(Arc<RawChannel>, Vec<u8>)>,
+    /// The recording's channels.
+    channels: BTreeMap<Topic, Arc<RawChannel>>,
+}
+
+impl std::fmt::Debug for Player {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Player").field("addr", &self.addr).field("messages", &self.messages.len()).finish()
+    }
+}
+
+impl Player {
+    /// Serves `messages` (any order; served in log-time order) on `addr`, paused at the
+    /// first, with the URDF on [`ROBOT_DESCRIPTION_TOPIC`].
+    pub fn start(addr: &str, mut messages: Vec<ServedMessage>, urdf: Option<&str>) -> Result<Player, LiveError> {
+        let (host, port) = parse_addr(addr)?;
+        messages.sort_by_key(|m| m.log_time_ns);
+        let range = (messages.first().map_or(0, |m| m.log_time_ns), messages.last().map_or(0, |m| m.log_time_ns));
+        let clock = Arc::new(Mutex::new(Clock {
+            playing: false,
+            speed: 1.0,
+            at_ns: range.0,
+            since: Instant::now(),
+            seeked: None,
+        }));
+        let ctx = Context::new();
+        let handle = WebSocketServer::new()
+            .name("kokone serve")
+            .bind(host, port)
+            .context(&ctx)
+            .capabilities([Capability::Time, Capability::PlaybackControl])
+            .playback_time_range(range.0, range.1)
+            .listener(Arc::new(Control { clock: Arc::clone(&clock), range }))
+            .start_blocking()
+            .map_err(|e| LiveError::Bind { addr: addr.to_string(), cause: e.to_string() })?;
+        let addr = format!("{}:{}", addr.rsplit_once(':').map_or(addr, |(h, _)| h), handle.port());
+        let urdf = urdf.and_then(|urdf| {
+            let ch = ctx
+                .channel_builder(ROBOT_DESCRIPTION_TOPIC)
+                .message_encoding("json")
+                .schema(Schema::new("kokone.Urdf", "jsonschema", URDF_SCHEMA.as_bytes()))
+                .build_raw()
+                .ok()?;
+            Some((ch, format!(r#"{{"data":{}}}"#, json_string(urdf)).into_bytes()))
+        });
+        // Every channel of the recording, advertised before playback.
+        let mut channels = BTreeMap::new();
+        for m in &messages {
+            if let std::collections::btree_map::Entry::Vacant(e) = channels.entry(m.topic) {
+                let schema = Schema::new(m.topic.schema_name(), "jsonschema", m.topic.schema_text().as_bytes());
+                if let Ok(ch) = ctx.channel_builder(m.topic.name()).message_encoding("json").schema(schema).build_raw()
+                {
+                    e.insert(ch);
+                }
+            }
+        }
+        Ok(Player { handle: Some(handle), _ctx: ctx, clock, messages, range, addr, urdf, channels })
+    }
+
+    /// Where it listens: `ws://HOST:PORT`.
+    pub fn url(&self) -> String {
+        format!("ws://{}", self.addr)
+    }
+
+    /// The port it listens on.
+    pub fn port(&self) -> u16 {
+        self.handle.as_ref().map_or(0, WebSocketServerHandle::port)
+    }
+
+    /// Plays until `stop` says so: publishes each message when the playback clock reaches it,
+    /// holds while paused, and after a seek goes on from the first message at or after the
+    /// sought time.
+    pub fn run(&mut self, stop: &dyn Fn() -> bool) {
+        let mut next = 0usize;
+        let mut last_broadcast = Instant::now();
+        let mut urdf_due = true;
+        let handle = self.handle.as_ref();
+        while !stop() {
+            let (now_ns, playing, seeked) = match self.clock.lock() {
+                Ok(mut c) => (c.now_ns(), c.playing, c.seeked.take()),
+                Err(_) => return,
+            };
+            if let Some(to) = seeked {
+                next = self.messages.partition_point(|m| m.log_time_ns < to);
+                urdf_due = true;
+            }
+            if playing
+                && urdf_due
+                && let Some((ch, data)) = &self.urdf
+            {
+                ch.log_with_meta(data, PartialMetadata { log_time: Some(now_ns) });
+                urdf_due = false;
+            }
+            if last_broadcast.elapsed() >= Duration::from_millis(50) {
+                if let Some(h) = handle {
+                    h.broadcast_time(now_ns.min(self.range.1));
+                }
+                last_broadcast = Instant::now();
+            }
+            if !playing {
+                std::thread::sleep(Duration::from_millis(5));
+                continue;
+            }
+            while let Some(m) = self.messages.get(next) {
+                if m.log_time_ns > now_ns {
+                    break;
+                }
+                let Some(ch) = self.channels.get(&m.topic) else {
+                    next += 1;
+                    continue;
+                };
+                ch.log_with_meta(&m.data, PartialMetadata { log_time: Some(m.log_time_ns) });
+                next += 1;
+            }
+            if next >= self.messages.len()
+                && let Ok(mut c) = self.clock.lock()
+                && c.playing
+            {
+                c.at_ns = self.range.1;
+                c.playing = false;
+                if let Some(h) = handle {
+                    h.broadcast_playback_state(PlaybackState {
+                        status: PlaybackStatus::Ended,
+                        current_time: self.range.1,
+                        playback_speed: c.speed as f32,
+                        did_seek: false,
+                        request_id: None,
+                    });
+                }
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Stops the server.
+    pub fn stop(mut self) {
+        if let Some(h) = self.handle.take() {
+            let _ = h.stop();
+        }
+    }
+}
