@@ -43,6 +43,7 @@ bash tools/check_foxglove.sh "$scratch/zmp.mcap"
 bash tools/check_rrd.sh "$kokone" "$scratch/zmp.mcap"
 bash tools/check_keyboard.sh "$kokone" recordings/walk-analytic.mcap
 bash tools/check_live.sh "$kokone"
+bash tools/check_rerun_live.sh "$kokone"
 for golden in recordings/*.mcap; do bash tools/check_recover.sh "$kokone" "$golden"; done
 # The simulator against MuJoCo: the sanity cases (the stance held, tilted 5° and 20° at the start,
 # one foot, the thesis' examples 3 and 4, the arms and head swung), the golden walks replayed

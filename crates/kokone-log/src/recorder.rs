@@ -35,6 +35,16 @@ impl Tap {
     pub fn new(f: impl Fn(Topic, u64, &[u8]) + Send + Sync + 'static) -> Tap {
         Tap(std::sync::Arc::new(f))
     }
+
+    /// Hands it one message.
+    pub fn call(&self, topic: Topic, log_time_ns: u64, data: &[u8]) {
+        (self.0)(topic, log_time_ns, data);
+    }
+
+    /// One tap that calls each of `taps`.
+    pub fn all(taps: Vec<Tap>) -> Tap {
+        Tap::new(move |topic, t, data| taps.iter().for_each(|tap| tap.call(topic, t, data)))
+    }
 }
 
 impl std::fmt::Debug for Tap {

@@ -25,6 +25,7 @@ use std::path::Path;
 
 use kokone_log::foxglove::{FrameTransforms, JointStates, Log, SceneUpdate};
 use kokone_log::messages::{GaGeneration, PlanCom, PlanFootsteps, PlanTarget, PlanZmp, Ssc32Command};
+use kokone_log::reader::RecordedMessage;
 use kokone_log::{Recording, Topic};
 
 /// Why an export failed.
@@ -63,20 +64,60 @@ pub fn export(rec: &Recording, path: &Path) -> Result<ExportReport, RerunError> 
     let stream = rerun::RecordingStreamBuilder::new("kokone").save(path).map_err(rr)?;
     let mut report = ExportReport::default();
     let t0 = rec.messages.iter().map(|m| m.log_time_ns).min().unwrap_or(0);
-    stream.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()).map_err(rr)?;
-    // The frame tree from the first /tf: child → parent.
-    let mut parents: BTreeMap<String, String> = BTreeMap::new();
-    let mut pose_of_time: BTreeMap<u64, i64> = BTreeMap::new();
+    let mut converter = Converter::new(t0);
+    converter.start(&stream)?;
+    // The pose of every instant, known ahead from the whole file.
     for m in rec.on(Topic::PlanTargets) {
         let t: PlanTarget = m.decode()?;
-        pose_of_time.insert(m.log_time_ns, i64::from(t.pose_index));
+        converter.pose_of_time.insert(m.log_time_ns, i64::from(t.pose_index));
     }
-    let pose_at = |ns: u64| pose_of_time.range(..=ns).next_back().map_or(0, |(_, p)| *p);
-    let mut generation_counter: BTreeMap<(u32, String), i64> = BTreeMap::new();
     for m in &rec.messages {
-        let Some(topic) = m.kokone_topic() else { continue };
-        stream.set_duration_secs("time", (m.log_time_ns.saturating_sub(t0)) as f64 / 1e9);
-        stream.set_time_sequence("pose", pose_at(m.log_time_ns));
+        if converter.log(&stream, m)? {
+            *report.messages.entry(m.topic.clone()).or_default() += 1;
+        }
+    }
+    stream.flush_blocking().map_err(rr)?;
+    Ok(report)
+}
+
+/// Turns Kokone messages into rerun entities on a stream, one at a time: what the file export
+/// and a live stream share.
+#[derive(Debug, Default)]
+pub struct Converter {
+    /// The log time that is 0 s on the `time` timeline.
+    t0: u64,
+    /// The frame tree from the first `/tf`: child → parent.
+    parents: BTreeMap<String, String>,
+    /// Which pose each instant belongs to (from `/plan/targets`).
+    pose_of_time: BTreeMap<u64, i64>,
+    /// Generations seen per pose and leg (the `generation` timeline).
+    generation_counter: BTreeMap<(u32, String), i64>,
+}
+
+impl Converter {
+    /// A converter whose `time` timeline starts at log time `t0` (ns).
+    pub fn new(t0: u64) -> Converter {
+        Converter { t0, ..Converter::default() }
+    }
+
+    /// What a stream gets before the first message: the world's axes.
+    pub fn start(&self, stream: &rerun::RecordingStream) -> Result<(), RerunError> {
+        stream.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()).map_err(rr)
+    }
+
+    /// Logs one message's entities; whether it had any (a channel rerun shows).
+    pub fn log(&mut self, stream: &rerun::RecordingStream, m: &RecordedMessage) -> Result<bool, RerunError> {
+        let Some(topic) = m.kokone_topic() else { return Ok(false) };
+        if topic == Topic::PlanTargets
+            && let Ok(t) = m.decode::<PlanTarget>()
+        {
+            self.pose_of_time.entry(m.log_time_ns).or_insert(i64::from(t.pose_index));
+        }
+        let pose = self.pose_of_time.range(..=m.log_time_ns).next_back().map_or(0, |(_, p)| *p);
+        stream.set_duration_secs("time", (m.log_time_ns.saturating_sub(self.t0)) as f64 / 1e9);
+        stream.set_time_sequence("pose", pose);
+        let parents = &mut self.parents;
+        let generation_counter = &mut self.generation_counter;
         let mut converted = true;
         match topic {
             Topic::Tf | Topic::SimTf => {
@@ -302,10 +343,130 @@ pub fn export(rec: &Recording, path: &Path) -> Result<ExportReport, RerunError> 
             }
             _ => converted = false,
         }
-        if converted {
-            *report.messages.entry(m.topic.clone()).or_default() += 1;
-        }
+        Ok(converted)
     }
-    stream.flush_blocking().map_err(rr)?;
-    Ok(report)
+}
+
+/// Where a live stream goes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LiveTarget {
+    /// A running viewer or gRPC server (`rerun+http://HOST:PORT/proxy`).
+    Connect(String),
+    /// A viewer started for the session (the `rerun` program on the PATH).
+    Spawn,
+}
+
+/// What a live stream did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LiveReport {
+    /// Messages converted and logged.
+    pub logged: u64,
+    /// Messages dropped from the stream because its queue was full.
+    pub dropped: u64,
+}
+
+/// Messages waiting to be converted, at most.
+pub const LIVE_QUEUE_MESSAGES: usize = 8192;
+
+enum Queued {
+    Message(RecordedMessage),
+    End,
+}
+
+/// A session's entities streamed to rerun as it runs, the same as `kokone export rerun` makes
+/// of its file. The session's tap only queues (a full queue drops from the stream, counted); a
+/// thread converts and logs.
+pub struct LiveRerun {
+    sender: Option<std::sync::mpsc::SyncSender<Queued>>,
+    thread: Option<std::thread::JoinHandle<u64>>,
+    dropped: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl std::fmt::Debug for LiveRerun {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LiveRerun").finish_non_exhaustive()
+    }
+}
+
+/// The `HOST:PORT` of a `rerun+http://HOST:PORT/…` URL.
+fn authority(url: &str) -> Option<&str> {
+    let rest = url.split_once("://")?.1;
+    Some(rest.split('/').next().unwrap_or(rest))
+}
+
+impl LiveRerun {
+    /// Starts the stream. A URL whose server does not answer is an error (say so and go on
+    /// without it: the caller's choice), as is one that is not a rerun proxy URL.
+    pub fn start(target: &LiveTarget) -> Result<LiveRerun, RerunError> {
+        let builder = rerun::RecordingStreamBuilder::new("kokone");
+        let stream = match target {
+            LiveTarget::Connect(url) => {
+                let host = authority(url).ok_or_else(|| {
+                    RerunError::Rerun(format!("{url:?} is not a rerun URL (rerun+http://HOST:PORT/proxy)"))
+                })?;
+                let reachable =
+                    std::net::ToSocketAddrs::to_socket_addrs(host).ok().and_then(|mut a| a.next()).is_some_and(|a| {
+                        std::net::TcpStream::connect_timeout(&a, std::time::Duration::from_millis(500)).is_ok()
+                    });
+                if !reachable {
+                    return Err(RerunError::Rerun(format!("no rerun viewer or server answers at {url}")));
+                }
+                builder.connect_grpc_opts(url.clone()).map_err(rr)?
+            }
+            LiveTarget::Spawn => builder.spawn().map_err(rr)?,
+        };
+        let (sender, receiver) = std::sync::mpsc::sync_channel::<Queued>(LIVE_QUEUE_MESSAGES);
+        let thread = std::thread::Builder::new()
+            .name("kokone-rerun".into())
+            .spawn(move || {
+                let mut converter: Option<Converter> = None;
+                let mut logged = 0u64;
+                while let Ok(Queued::Message(m)) = receiver.recv() {
+                    let c = converter.get_or_insert_with(|| Converter::new(m.log_time_ns));
+                    if logged == 0 {
+                        let _ = c.start(&stream);
+                    }
+                    if matches!(c.log(&stream, &m), Ok(true)) {
+                        logged += 1;
+                    }
+                }
+                let _ = stream.flush_blocking();
+                logged
+            })
+            .ok();
+        Ok(LiveRerun { sender: Some(sender), thread, dropped: std::sync::Arc::default() })
+    }
+
+    /// The session's tap: queues each message, never waits.
+    pub fn tap(&self) -> kokone_log::Tap {
+        let sender = self.sender.clone();
+        let dropped = std::sync::Arc::clone(&self.dropped);
+        kokone_log::Tap::new(move |topic, log_time_ns, data| {
+            let Some(sender) = &sender else { return };
+            let m = RecordedMessage {
+                topic: topic.name().to_string(),
+                schema_name: topic.schema_name().to_string(),
+                sequence: 0,
+                log_time_ns,
+                data: data.to_vec(),
+            };
+            if let Err(std::sync::mpsc::TrySendError::Full(_)) = sender.try_send(Queued::Message(m)) {
+                dropped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+        })
+    }
+
+    /// Messages dropped from the stream so far.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// Logs what is queued, flushes the stream, says what it did.
+    pub fn finish(mut self) -> LiveReport {
+        if let Some(sender) = self.sender.take() {
+            let _ = sender.send(Queued::End);
+        }
+        let logged = self.thread.take().and_then(|t| t.join().ok()).unwrap_or(0);
+        LiveReport { logged, dropped: self.dropped() }
+    }
 }

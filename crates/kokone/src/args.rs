@@ -291,6 +291,20 @@ pub struct LiveArgs {
     /// session starts (then start anyway).
     #[arg(long, value_name = "SECONDS", requires = "foxglove", default_value_t = 0.0)]
     pub foxglove_wait_s: f64,
+    /// Stream the session's rerun entities (those of `kokone export rerun`) to a running rerun
+    /// viewer or server as it runs (default rerun+http://127.0.0.1:9876/proxy). One that does
+    /// not answer is said so on stderr, and the session goes on without it.
+    #[arg(
+        long,
+        value_name = "URL",
+        num_args = 0..=1,
+        default_missing_value = "rerun+http://127.0.0.1:9876/proxy",
+        conflicts_with = "rerun_spawn"
+    )]
+    pub rerun_connect: Option<String>,
+    /// Start a rerun viewer (the `rerun` program on the PATH) and stream the session to it.
+    #[arg(long)]
+    pub rerun_spawn: bool,
 }
 
 /// Which channels a command on recordings takes (a topic, or a prefix ending in `*`).

@@ -32,18 +32,21 @@ pub fn base_time_ns(port: Option<&dyn Port>) -> u64 {
 
 /// The metadata every recording carries: the Kokone version, the command line, and `extra`.
 /// The command line as recorded: without the live viewers' flags, which do not change what is
-/// recorded (a session streamed to Foxglove records the same file as one that is not).
+/// recorded (a session streamed to Foxglove or rerun records the same file as one that is not).
 fn command_line(args: impl Iterator<Item = String>) -> String {
     let mut out = Vec::new();
     let mut args = args.peekable();
     while let Some(a) = args.next() {
-        if a == "--foxglove" || a == "--foxglove-wait-s" {
+        if a == "--rerun-spawn" {
+            continue;
+        }
+        if a == "--foxglove" || a == "--foxglove-wait-s" || a == "--rerun-connect" {
             if args.peek().is_some_and(|next| !next.starts_with('-')) {
                 args.next();
             }
             continue;
         }
-        if a.starts_with("--foxglove=") || a.starts_with("--foxglove-wait-s=") {
+        if ["--foxglove=", "--foxglove-wait-s=", "--rerun-connect="].iter().any(|f| a.starts_with(f)) {
             continue;
         }
         out.push(a);

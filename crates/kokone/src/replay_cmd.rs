@@ -160,11 +160,7 @@ fn resend(
     let metadata =
         recording_file::metadata(BTreeMap::from([("replay_of".to_string(), args.file.display().to_string())]));
     let live = session::start_live(robot, &args.live)?;
-    let config = SessionConfig {
-        base_time_ns: base,
-        live: live.as_ref().map(kokone_live::LiveServer::tap),
-        ..SessionConfig::default()
-    };
+    let config = SessionConfig { base_time_ns: base, live: live.tap(), ..SessionConfig::default() };
     let file = std::io::BufWriter::new(out.create("recording")?);
     let mut session = Session::start(robot, calibration, config, Header::Replay(rec), file, &metadata, Some(transport))
         .with_context(|| format!("cannot write {}", out_path.display()))?;

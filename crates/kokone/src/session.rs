@@ -58,53 +58,107 @@ impl Setup<'_> {
     }
 }
 
-/// Starts the Foxglove server of `--foxglove ADDR`, if asked, says where it is, and waits
-/// `--foxglove-wait-s` for a viewer.
-pub fn start_live(robot: &Robot, live: &crate::args::LiveArgs) -> anyhow::Result<Option<kokone_live::LiveServer>> {
-    let Some(addr) = live.foxglove.as_deref() else { return Ok(None) };
-    if !(live.foxglove_wait_s.is_finite() && live.foxglove_wait_s >= 0.0) {
-        anyhow::bail!("--foxglove-wait-s {} must be a number of seconds ≥ 0", live.foxglove_wait_s);
-    }
-    let urdf = kokone_model::urdf::urdf(robot);
-    let server = kokone_live::LiveServer::start(addr, &urdf)?;
-    io::info(&format!("Foxglove: {} (Open connection → Foxglove WebSocket)", server.url()));
-    if live.foxglove_wait_s > 0.0 {
-        // Every channel but the URDF's: a viewer that subscribes to all it is offered.
-        let all = (kokone_log::Topic::ALL.len() + kokone_log::Topic::LATE.len()) as u64;
-        if !server.wait_for_subscriber(all, std::time::Duration::from_secs_f64(live.foxglove_wait_s)) {
-            io::info("Foxglove: no viewer subscribed to every channel in time; the session starts anyway");
-        }
-    }
-    Ok(Some(server))
+/// A session's live viewers.
+#[derive(Debug, Default)]
+pub struct Live {
+    foxglove: Option<kokone_live::LiveServer>,
+    rerun: Option<kokone_rerun::LiveRerun>,
 }
 
-/// Ends a live stream: what it could not publish goes on `/log` (the recording has it all).
+impl Live {
+    /// The tap that feeds them all, if there is any.
+    pub fn tap(&self) -> Option<kokone_log::Tap> {
+        let taps: Vec<kokone_log::Tap> = self
+            .foxglove
+            .iter()
+            .map(kokone_live::LiveServer::tap)
+            .chain(self.rerun.iter().map(kokone_rerun::LiveRerun::tap))
+            .collect();
+        (!taps.is_empty()).then(|| kokone_log::Tap::all(taps))
+    }
+}
+
+/// Starts the viewers asked for: the Foxglove server of `--foxglove ADDR` (says where it is,
+/// waits `--foxglove-wait-s` for a viewer), the rerun stream of `--rerun-connect` or
+/// `--rerun-spawn` (one that does not answer is said so; the session goes on without it).
+pub fn start_live(robot: &Robot, live: &crate::args::LiveArgs) -> anyhow::Result<Live> {
+    let mut out = Live::default();
+    if let Some(addr) = live.foxglove.as_deref() {
+        if !(live.foxglove_wait_s.is_finite() && live.foxglove_wait_s >= 0.0) {
+            anyhow::bail!("--foxglove-wait-s {} must be a number of seconds ≥ 0", live.foxglove_wait_s);
+        }
+        let urdf = kokone_model::urdf::urdf(robot);
+        let server = kokone_live::LiveServer::start(addr, &urdf)?;
+        io::info(&format!("Foxglove: {} (Open connection → Foxglove WebSocket)", server.url()));
+        if live.foxglove_wait_s > 0.0 {
+            // Every channel but the URDF's: a viewer that subscribes to all it is offered.
+            let all = (kokone_log::Topic::ALL.len() + kokone_log::Topic::LATE.len()) as u64;
+            if !server.wait_for_subscriber(all, std::time::Duration::from_secs_f64(live.foxglove_wait_s)) {
+                io::info("Foxglove: no viewer subscribed to every channel in time; the session starts anyway");
+            }
+        }
+        out.foxglove = Some(server);
+    }
+    let target = match (&live.rerun_connect, live.rerun_spawn) {
+        (Some(url), _) => Some(kokone_rerun::LiveTarget::Connect(url.clone())),
+        (None, true) => Some(kokone_rerun::LiveTarget::Spawn),
+        (None, false) => None,
+    };
+    if let Some(target) = target {
+        match kokone_rerun::LiveRerun::start(&target) {
+            Ok(stream) => {
+                io::info(&format!("rerun: streaming to {target:?}"));
+                out.rerun = Some(stream);
+            }
+            Err(e) => io::warn(&format!(
+                "{e}; the session goes on without rerun (start a viewer: rerun, or use --rerun-spawn)"
+            )),
+        }
+    }
+    Ok(out)
+}
+
+/// Ends the live streams: what they could not take goes on `/log` (the recording has it all).
 pub fn end_live<W: std::io::Write + std::io::Seek, P: kokone_ssc32::Port>(
     session: &mut Session<'_, W, P>,
-    live: Option<kokone_live::LiveServer>,
+    live: Live,
 ) -> anyhow::Result<()> {
-    let Some(live) = live else { return Ok(()) };
-    let dropped = live.dropped();
-    if dropped > 0 {
-        let line = format!(
-            "live stream: {dropped} messages dropped from the Foxglove stream (its queue of {} was full); the recording holds them all",
-            kokone_live::QUEUE_MESSAGES
-        );
-        session.log(kokone_log::foxglove::LogLevel::Warning, &line)?;
+    use kokone_log::foxglove::LogLevel;
+    if let Some(server) = live.foxglove {
+        let dropped = server.dropped();
+        if dropped > 0 {
+            let line = format!(
+                "live stream: {dropped} messages dropped from the Foxglove stream (its queue of {} was full); the recording holds them all",
+                kokone_live::QUEUE_MESSAGES
+            );
+            session.log(LogLevel::Warning, &line)?;
+        }
+        let gone = server.disconnects();
+        if gone > 0 {
+            let line = format!(
+                "live stream: {gone} Foxglove client(s) went away during the session (one that does not read is disconnected after {} messages); the recording holds every message",
+                kokone_live::CLIENT_BACKLOG_MESSAGES
+            );
+            session.log(LogLevel::Warning, &line)?;
+        }
+        let report = server.finish();
+        io::info(&format!(
+            "Foxglove: {} messages published to {} client(s), {} dropped",
+            report.published, report.clients, report.dropped
+        ));
     }
-    let gone = live.disconnects();
-    if gone > 0 {
-        let line = format!(
-            "live stream: {gone} Foxglove client(s) went away during the session (one that does not read is disconnected after {} messages); the recording holds every message",
-            kokone_live::CLIENT_BACKLOG_MESSAGES
-        );
-        session.log(kokone_log::foxglove::LogLevel::Warning, &line)?;
+    if let Some(stream) = live.rerun {
+        let dropped = stream.dropped();
+        if dropped > 0 {
+            let line = format!(
+                "live stream: {dropped} messages dropped from the rerun stream (its queue of {} was full); the recording holds them all",
+                kokone_rerun::LIVE_QUEUE_MESSAGES
+            );
+            session.log(LogLevel::Warning, &line)?;
+        }
+        let report = stream.finish();
+        io::info(&format!("rerun: {} messages streamed, {} dropped", report.logged, report.dropped));
     }
-    let report = live.finish();
-    io::info(&format!(
-        "Foxglove: {} messages published to {} client(s), {} dropped",
-        report.published, report.clients, report.dropped
-    ));
     Ok(())
 }
 
@@ -176,7 +230,7 @@ pub fn session(
         ("parameters".to_string(), serde_json::to_string(&params)?),
     ]));
     let live = start_live(robot, &s.live)?;
-    let config = SessionConfig { live: live.as_ref().map(kokone_live::LiveServer::tap), ..config };
+    let config = SessionConfig { live: live.tap(), ..config };
     let file = std::io::BufWriter::new(out.create("recording")?);
     let mut session = Session::start(robot, calibration, config, Header::Session(&params), file, &metadata, transport)
         .with_context(|| format!("cannot write {}", out_path.display()))?;
