@@ -2,7 +2,8 @@
 # A session streamed live to rerun (--rerun-connect), received by the rerun CLI of the pinned
 # rerun-sdk (a gRPC server that saves what it receives): the saved stream, written out by the
 # CLI's own `rrd merge`, passes `rerun rrd verify` and holds the same entities as
-# `kokone export rerun` of the session's recording (the entity lists of `rerun rrd stats`).
+# `kokone export rerun` of the session's recording (the entity lists of `rerun rrd stats`),
+# the default blueprint (six views) included in both.
 #   bash tools/check_rerun_live.sh KOKONE_BINARY
 set -euo pipefail
 kokone=$1
@@ -28,10 +29,17 @@ kill -TERM "$server"; wait "$server" || true
 "$cli" rrd verify "$scratch/live.rrd"
 "$kokone" export rerun "$scratch/walk.mcap" "$scratch/file.rrd" > /dev/null
 entities() { "$cli" rrd stats "$1" 2>/dev/null | awk '/^Num chunks per entity/ {on=1; getline; next} on && NF==0 {exit} on {sub(/:.*/, ""); print}' | sort; }
-entities "$scratch/live.rrd" > "$scratch/live.txt"
-entities "$scratch/file.rrd" > "$scratch/file.txt"
+# The blueprint's own entities (views and containers, named by random ids) are counted apart.
+layout='^/(container|view|viewport|time_panel|blueprint_panel|selection_panel|top_panel)(/|$)'
+entities "$scratch/live.rrd" | grep -Ev "$layout" > "$scratch/live.txt" || true
+entities "$scratch/file.rrd" | grep -Ev "$layout" > "$scratch/file.txt" || true
 if ! diff -u "$scratch/file.txt" "$scratch/live.txt"; then
   echo "rerun live: the streamed entities differ from the file export's" >&2
   exit 1
 fi
-echo "rerun live: the stream received by the rerun CLI ($locked) verifies and holds the file export's $(wc -l < "$scratch/file.txt") entities; $(grep -o 'rerun: .*' "$scratch/walk.err" | tail -1)"
+views() { entities "$1" | grep -cE '^/view/[^/]+$' || true; }
+if [ "$(views "$scratch/live.rrd")" != 6 ] || [ "$(views "$scratch/file.rrd")" != 6 ]; then
+  echo "rerun live: the blueprint's six views are not in both ($(views "$scratch/live.rrd") live, $(views "$scratch/file.rrd") file)" >&2
+  exit 1
+fi
+echo "rerun live: the stream received by the rerun CLI ($locked) verifies and holds the file export's $(wc -l < "$scratch/file.txt") entities and its blueprint (six views); $(grep -o 'rerun: .*' "$scratch/walk.err" | tail -1)"

@@ -59,9 +59,39 @@ fn v3(v: &kokone_log::foxglove::Vector3) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
 
-/// Writes `rec` as an `.rrd` file at `path`.
+/// The layout every export and live stream opens with, instead of the viewer's automatic one
+/// (a small plot per GA solve, the 3D view in a corner): the 3D view of the robot large on the
+/// left; on the right, one plot of the joint angles, one of every GA solve's best fitness, one
+/// of a dynamic walk's sideways ZMPs and centre of mass, and the SSC-32 commands and `/log` as
+/// text; the `time` timeline.
+pub fn blueprint() -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::{
+        Blueprint, ContainerLike, Horizontal, Spatial3DView, Tabs, TextLogView, TimePanel, TimeSeriesView, Vertical,
+    };
+    let robot = Spatial3DView::new("robot").with_origin("world");
+    let joints = TimeSeriesView::new("joint angles (°)").with_origin("joints");
+    let ga = TimeSeriesView::new("GA best fitness, every pose and leg").with_contents(["ga/**/best_fitness"]);
+    let zmp = TimeSeriesView::new("ZMP and centre of mass, sideways (mm)").with_contents(["zmp/y_mm/**"]);
+    let text: Vec<ContainerLike> = vec![
+        TextLogView::new("SSC-32 commands").with_contents(["ssc32/commands"]).into(),
+        TextLogView::new("/log").with_contents(["log", "plan", "sim/verdict"]).into(),
+    ];
+    let right: Vec<ContainerLike> = vec![joints.into(), ga.into(), zmp.into(), Tabs::new(text).into()];
+    let root = Horizontal::new([robot.into(), Vertical::new(right).with_row_shares([0.3, 0.25, 0.2, 0.25]).into()])
+        .with_column_shares([0.62, 0.38]);
+    Blueprint::new(root).with_auto_views(false).with_time_panel(TimePanel::new().with_timeline("time"))
+}
+
+/// Sends [`blueprint`] on `stream`, active and the default.
+fn send_blueprint(stream: &rerun::RecordingStream) -> Result<(), RerunError> {
+    let activation = rerun::blueprint::BlueprintActivation { make_active: true, make_default: true };
+    blueprint().send(stream, activation).map_err(rr)
+}
+
+/// Writes `rec` as an `.rrd` file at `path`, with [`blueprint`].
 pub fn export(rec: &Recording, path: &Path) -> Result<ExportReport, RerunError> {
     let stream = rerun::RecordingStreamBuilder::new("kokone").save(path).map_err(rr)?;
+    send_blueprint(&stream)?;
     let mut report = ExportReport::default();
     let t0 = rec.messages.iter().map(|m| m.log_time_ns).min().unwrap_or(0);
     let mut converter = Converter::new(t0);
@@ -415,6 +445,7 @@ impl LiveRerun {
             }
             LiveTarget::Spawn => builder.spawn().map_err(rr)?,
         };
+        send_blueprint(&stream)?;
         let (sender, receiver) = std::sync::mpsc::sync_channel::<Queued>(LIVE_QUEUE_MESSAGES);
         let thread = std::thread::Builder::new()
             .name("kokone-rerun".into())
