@@ -305,3 +305,22 @@ fn a_foxglove_address_in_use_or_malformed_is_refused_before_anything_is_sent() {
     refused(&["serve", &common::golden("walk-zmp.mcap"), "--foxglove", &addr], "choose another port");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn an_unreachable_rerun_viewer_is_said_and_the_session_goes_on() {
+    // A port nobody listens on: bound, then closed.
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let dir = common::scratch("rerun-unreachable");
+    let out = dir.join("walk.mcap");
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let run = kokone(&["walk", "--solver", "analytic", "--rerun-connect", &url, "--out", out.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("no rerun viewer or server answers") && stderr.contains("goes on without rerun"),
+        "{stderr}"
+    );
+    assert_eq!(common::inspect(&out)["complete"], true);
+    refused(&["walk", "--rerun-connect", "not-a-url"], "is not a rerun URL");
+    std::fs::remove_dir_all(&dir).ok();
+}

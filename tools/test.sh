@@ -15,7 +15,8 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/kokone-target}"
 cargo test --release --workspace --locked
 
 python3 -c 'import mcap, yourdfpy, mujoco, scipy, jsonschema' 2>/dev/null || python3 -m pip install --quiet --disable-pip-version-check 'mcap==1.6.0' 'yourdfpy==0.0.60' 'mujoco==3.3.0' 'scipy==1.17.1' 'jsonschema==4.26.0'
-# Debian packages: rsvg-convert renders the SVGs, tmux gives the keyboard check a terminal.
+# Debian packages: rsvg-convert renders the SVGs, tmux gives the keyboard check a terminal,
+# Chromium renders the rerun web viewer.
 need_deb() {
   command -v "$1" >/dev/null && return 0
   if [ "$(id -u)" = 0 ]; then
@@ -27,6 +28,7 @@ need_deb() {
 }
 need_deb rsvg-convert librsvg2-bin
 need_deb tmux tmux
+need_deb chromium chromium
 kokone="$CARGO_TARGET_DIR/release/kokone"
 scratch=$(mktemp -d)
 trap 'rm -rf "$scratch"' EXIT
@@ -44,6 +46,7 @@ bash tools/check_rrd.sh "$kokone" "$scratch/zmp.mcap"
 bash tools/check_keyboard.sh "$kokone" recordings/walk-analytic.mcap
 bash tools/check_live.sh "$kokone"
 bash tools/check_rerun_live.sh "$kokone"
+bash tools/check_rerun_screenshot.sh "$kokone" recordings/walk-zmp.mcap "$scratch/rerun-walk-zmp.png"
 for golden in recordings/*.mcap; do bash tools/check_recover.sh "$kokone" "$golden"; done
 # The simulator against MuJoCo: the sanity cases (the stance held, tilted 5° and 20° at the start,
 # one foot, the thesis' examples 3 and 4, the arms and head swung), the golden walks replayed

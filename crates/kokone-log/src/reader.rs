@@ -476,8 +476,14 @@ impl Scan<'_> {
                     });
                 }
             }
+            // A footer is the last record, followed by the closing magic and nothing else: one
+            // anywhere else is damage (a chunk's opcode 0x06 with one bit flipped reads 0x02),
+            // and stopping there would lose every message after it.
+            Record::Footer(_) if bytes.get(next..) != Some(mcap::MAGIC) => {
+                return Err("a footer record that is not at the end of the file".into());
+            }
             Record::Footer(footer) => {
-                self.rec.complete = bytes.get(next..) == Some(mcap::MAGIC);
+                self.rec.complete = true;
                 // The summary counts only if its CRC holds (a flipped count is no loss).
                 let summary = usize::try_from(footer.summary_start).ok().and_then(|s| bytes.get(s..pos + 25));
                 let sound = footer.summary_crc == 0

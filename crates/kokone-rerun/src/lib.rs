@@ -37,6 +37,18 @@ pub enum RerunError {
     /// A message could not be decoded.
     #[error(transparent)]
     Log(#[from] kokone_log::LogError),
+    /// Not a rerun proxy URL.
+    #[error("--rerun-connect {url:?} is not a rerun URL (rerun+http://HOST:PORT/proxy)")]
+    BadUrl {
+        /// What was given.
+        url: String,
+    },
+    /// Nothing answers at the URL.
+    #[error("rerun: no rerun viewer or server answers at {url}")]
+    Unreachable {
+        /// The URL.
+        url: String,
+    },
 }
 
 fn rr<E: std::fmt::Display>(e: E) -> RerunError {
@@ -66,7 +78,8 @@ fn v3(v: &kokone_log::foxglove::Vector3) -> [f32; 3] {
 /// text; the `time` timeline.
 pub fn blueprint() -> rerun::blueprint::Blueprint {
     use rerun::blueprint::{
-        Blueprint, ContainerLike, Horizontal, Spatial3DView, Tabs, TextLogView, TimePanel, TimeSeriesView, Vertical,
+        Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial3DView, Tabs, TextLogView,
+        TimePanel, TimeSeriesView, Vertical,
     };
     let robot = Spatial3DView::new("robot").with_origin("world");
     let joints = TimeSeriesView::new("joint angles (°)").with_origin("joints");
@@ -79,7 +92,14 @@ pub fn blueprint() -> rerun::blueprint::Blueprint {
     let right: Vec<ContainerLike> = vec![joints.into(), ga.into(), zmp.into(), Tabs::new(text).into()];
     let root = Horizontal::new([robot.into(), Vertical::new(right).with_row_shares([0.3, 0.25, 0.2, 0.25]).into()])
         .with_column_shares([0.62, 0.38]);
-    Blueprint::new(root).with_auto_views(false).with_time_panel(TimePanel::new().with_timeline("time"))
+    // The viewer's side panels (sources, blueprint tree, selection) start collapsed: the views
+    // get the window.
+    let collapsed = rerun::blueprint::components::PanelState::Collapsed;
+    Blueprint::new(root)
+        .with_auto_views(false)
+        .with_time_panel(TimePanel::new().with_timeline("time"))
+        .with_blueprint_panel(BlueprintPanel::new().with_state(collapsed))
+        .with_selection_panel(SelectionPanel::new().with_state(collapsed))
 }
 
 /// Sends [`blueprint`] on `stream`, active and the default.
@@ -90,6 +110,16 @@ fn send_blueprint(stream: &rerun::RecordingStream) -> Result<(), RerunError> {
 
 /// Writes `rec` as an `.rrd` file at `path`, with [`blueprint`].
 pub fn export(rec: &Recording, path: &Path) -> Result<ExportReport, RerunError> {
+    export_with_progress(rec, path, &mut |_| {})
+}
+
+/// [`export`], calling `progress` with the number of messages done every 1 000 messages and at
+/// the end (for a progress display).
+pub fn export_with_progress(
+    rec: &Recording,
+    path: &Path,
+    progress: &mut dyn FnMut(usize),
+) -> Result<ExportReport, RerunError> {
     let stream = rerun::RecordingStreamBuilder::new("kokone").save(path).map_err(rr)?;
     send_blueprint(&stream)?;
     let mut report = ExportReport::default();
@@ -101,12 +131,16 @@ pub fn export(rec: &Recording, path: &Path) -> Result<ExportReport, RerunError> 
         let t: PlanTarget = m.decode()?;
         converter.pose_of_time.insert(m.log_time_ns, i64::from(t.pose_index));
     }
-    for m in &rec.messages {
+    for (k, m) in rec.messages.iter().enumerate() {
         if converter.log(&stream, m)? {
             *report.messages.entry(m.topic.clone()).or_default() += 1;
         }
+        if k % 1000 == 999 {
+            progress(k + 1);
+        }
     }
     stream.flush_blocking().map_err(rr)?;
+    progress(rec.messages.len());
     Ok(report)
 }
 
@@ -331,11 +365,7 @@ impl Converter {
                         ring
                     })
                     .collect();
-                let labels =
-                    f.footsteps.iter().map(|s| format!("step {} {} at {:.2} s", s.index, s.side, s.down_from_s));
-                stream
-                    .log_static("world/footsteps", &rerun::LineStrips3D::new(strips).with_labels(labels))
-                    .map_err(rr)?;
+                stream.log_static("world/footsteps", &rerun::LineStrips3D::new(strips)).map_err(rr)?;
             }
             Topic::PlanZmp => {
                 let z: PlanZmp = m.decode()?;
@@ -431,17 +461,17 @@ impl LiveRerun {
         let builder = rerun::RecordingStreamBuilder::new("kokone");
         let stream = match target {
             LiveTarget::Connect(url) => {
-                let host = authority(url).ok_or_else(|| {
-                    RerunError::Rerun(format!("{url:?} is not a rerun URL (rerun+http://HOST:PORT/proxy)"))
-                })?;
+                let host = authority(url)
+                    .filter(|_| url.starts_with("rerun"))
+                    .ok_or_else(|| RerunError::BadUrl { url: url.clone() })?;
                 let reachable =
                     std::net::ToSocketAddrs::to_socket_addrs(host).ok().and_then(|mut a| a.next()).is_some_and(|a| {
                         std::net::TcpStream::connect_timeout(&a, std::time::Duration::from_millis(500)).is_ok()
                     });
                 if !reachable {
-                    return Err(RerunError::Rerun(format!("no rerun viewer or server answers at {url}")));
+                    return Err(RerunError::Unreachable { url: url.clone() });
                 }
-                builder.connect_grpc_opts(url.clone()).map_err(rr)?
+                builder.connect_grpc_opts(url.clone()).map_err(|_| RerunError::BadUrl { url: url.clone() })?
             }
             LiveTarget::Spawn => builder.spawn().map_err(rr)?,
         };

@@ -17,8 +17,15 @@ pub fn rerun_file(input: &Path, out: Output, topics: &kokone_log::cut::TopicFilt
     if rec.messages.is_empty() {
         anyhow::bail!("{} holds no complete message: nothing to export", input.display());
     }
-    let report = kokone_rerun::export(&rec, out.write_path())
+    // Elapsed, remaining and messages on a terminal, as a walk shows its poses.
+    let bar = crate::control::bar(
+        rec.messages.len() as u64,
+        "{bar:30} {pos}/{len} messages {elapsed_precise} elapsed, {eta} left",
+        false,
+    );
+    let report = kokone_rerun::export_with_progress(&rec, out.write_path(), &mut |done| bar.set_position(done as u64))
         .with_context(|| format!("cannot export {} to {}", input.display(), out.path().display()))?;
+    bar.finish_and_clear();
     let path = out.path().display().to_string();
     out.commit()?;
     let total: usize = report.messages.values().sum();

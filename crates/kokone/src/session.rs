@@ -110,6 +110,7 @@ pub fn start_live(robot: &Robot, live: &crate::args::LiveArgs) -> anyhow::Result
                 io::info(&format!("rerun: streaming to {target:?}"));
                 out.rerun = Some(stream);
             }
+            Err(e @ kokone_rerun::RerunError::BadUrl { .. }) => return Err(e.into()),
             Err(e) => io::warn(&format!(
                 "{e}; the session goes on without rerun (start a viewer: rerun, or use --rerun-spawn)"
             )),
