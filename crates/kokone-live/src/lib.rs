@@ -105,14 +105,30 @@ fn parse_addr(addr: &str) -> Result<(String, u16), LiveError> {
     Ok((host.to_string(), port))
 }
 
-/// The channel of `topic` with its Kokone schema, created on first use.
+/// A channel of `ctx` for `topic`, with its Kokone schema.
+fn kokone_channel(ctx: &Arc<Context>, topic: Topic) -> Option<Arc<RawChannel>> {
+    let schema = Schema::new(topic.schema_name(), "jsonschema", topic.schema_text().as_bytes());
+    ctx.channel_builder(topic.name()).message_encoding("json").schema(schema).build_raw().ok()
+}
+
+/// The [`ROBOT_DESCRIPTION_TOPIC`] channel of `ctx` and its one message, `urdf`.
+fn urdf_channel(ctx: &Arc<Context>, urdf: &str) -> Option<(Arc<RawChannel>, Vec<u8>)> {
+    let ch = ctx
+        .channel_builder(ROBOT_DESCRIPTION_TOPIC)
+        .message_encoding("json")
+        .schema(Schema::new("kokone.Urdf", "jsonschema", URDF_SCHEMA.as_bytes()))
+        .build_raw()
+        .ok()?;
+    Some((ch, serde_json::json!({ "data": urdf }).to_string().into_bytes()))
+}
+
+/// The channel of `topic`, created on first use.
 fn channel_for(ctx: &Arc<Context>, channels: &Mutex<Channels>, topic: Topic) -> Option<Arc<RawChannel>> {
     let mut c = channels.lock().ok()?;
     if let Some(ch) = c.by_topic.get(topic.name()) {
         return Some(Arc::clone(ch));
     }
-    let schema = Schema::new(topic.schema_name(), "jsonschema", topic.schema_text().as_bytes());
-    let ch = ctx.channel_builder(topic.name()).message_encoding("json").schema(schema).build_raw().ok()?;
+    let ch = kokone_channel(ctx, topic)?;
     c.by_topic.insert(topic.name().to_string(), Arc::clone(&ch));
     Some(ch)
 }
@@ -199,15 +215,10 @@ impl LiveServer {
             .map_err(|e| LiveError::Bind { addr: addr.to_string(), cause: e.to_string() })?;
         let addr = format!("{}:{}", addr.rsplit_once(':').map_or(addr, |(h, _)| h), handle.port());
         // The URDF, latched.
-        let urdf_json = format!(r#"{{"data":{}}}"#, json_string(urdf));
-        if let Ok(ch) = ctx
-            .channel_builder(ROBOT_DESCRIPTION_TOPIC)
-            .message_encoding("json")
-            .schema(Schema::new("kokone.Urdf", "jsonschema", URDF_SCHEMA.as_bytes()))
-            .build_raw()
+        if let Some((ch, data)) = urdf_channel(&ctx, urdf)
             && let Ok(mut c) = channels.lock()
         {
-            c.latched.insert(u64::from(ch.id()), (Arc::clone(&ch), 0, urdf_json.into_bytes()));
+            c.latched.insert(u64::from(ch.id()), (Arc::clone(&ch), 0, data));
         }
         let (sender, receiver) = std::sync::mpsc::sync_channel::<Queued>(QUEUE_MESSAGES);
         let published = Arc::new(AtomicU64::new(0));
@@ -326,25 +337,6 @@ fn publish(ctx: &Arc<Context>, channels: &Mutex<Channels>, receiver: &Receiver<Q
     }
 }
 
-/// `text` as a JSON string literal.
-fn json_string(text: &str) -> String {
-    let mut s = String::with_capacity(text.len() + 2);
-    s.push('"');
-    for c in text.chars() {
-        match c {
-            '"' => s.push_str("\\\""),
-            '\\' => s.push_str("\\\\"),
-            '\n' => s.push_str("\\n"),
-            '\r' => s.push_str("\\r"),
-            '\t' => s.push_str("\\t"),
-            c if (c as u32) < 0x20 => s.push_str(&format!("\\u{:04x}", c as u32)),
-            c => s.push(c),
-        }
-    }
-    s.push('"');
-    s
-}
-
 /// One recorded message to serve.
 #[derive(Debug, Clone)]
 pub struct ServedMessage {
@@ -454,24 +446,14 @@ impl Player {
             .start_blocking()
             .map_err(|e| LiveError::Bind { addr: addr.to_string(), cause: e.to_string() })?;
         let addr = format!("{}:{}", addr.rsplit_once(':').map_or(addr, |(h, _)| h), handle.port());
-        let urdf = urdf.and_then(|urdf| {
-            let ch = ctx
-                .channel_builder(ROBOT_DESCRIPTION_TOPIC)
-                .message_encoding("json")
-                .schema(Schema::new("kokone.Urdf", "jsonschema", URDF_SCHEMA.as_bytes()))
-                .build_raw()
-                .ok()?;
-            Some((ch, format!(r#"{{"data":{}}}"#, json_string(urdf)).into_bytes()))
-        });
+        let urdf = urdf.and_then(|urdf| urdf_channel(&ctx, urdf));
         // Every channel of the recording, advertised before playback.
         let mut channels = BTreeMap::new();
         for m in &messages {
-            if let std::collections::btree_map::Entry::Vacant(e) = channels.entry(m.topic) {
-                let schema = Schema::new(m.topic.schema_name(), "jsonschema", m.topic.schema_text().as_bytes());
-                if let Ok(ch) = ctx.channel_builder(m.topic.name()).message_encoding("json").schema(schema).build_raw()
-                {
-                    e.insert(ch);
-                }
+            if let std::collections::btree_map::Entry::Vacant(e) = channels.entry(m.topic)
+                && let Some(ch) = kokone_channel(&ctx, m.topic)
+            {
+                e.insert(ch);
             }
         }
         Ok(Player { handle: Some(handle), _ctx: ctx, clock, messages, range, addr, urdf, channels })

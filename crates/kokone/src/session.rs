@@ -125,15 +125,18 @@ pub fn end_live<W: std::io::Write + std::io::Seek, P: kokone_ssc32::Port>(
     live: Live,
 ) -> anyhow::Result<()> {
     use kokone_log::foxglove::LogLevel;
-    if let Some(server) = live.foxglove {
-        let dropped = server.dropped();
-        if dropped > 0 {
-            let line = format!(
-                "live stream: {dropped} messages dropped from the Foxglove stream (its queue of {} was full); the recording holds them all",
-                kokone_live::QUEUE_MESSAGES
-            );
-            session.log(LogLevel::Warning, &line)?;
+    // A stream's queue overflowed: said on /log, in the recording's own words.
+    let dropped = |session: &mut Session<'_, W, P>, n: u64, viewer: &str, queue: usize| {
+        if n == 0 {
+            return Ok(());
         }
+        let line = format!(
+            "live stream: {n} messages dropped from the {viewer} stream (its queue of {queue} was full); the recording holds them all"
+        );
+        session.log(LogLevel::Warning, &line)
+    };
+    if let Some(server) = live.foxglove {
+        dropped(session, server.dropped(), "Foxglove", kokone_live::QUEUE_MESSAGES)?;
         let gone = server.disconnects();
         if gone > 0 {
             let line = format!(
@@ -149,14 +152,7 @@ pub fn end_live<W: std::io::Write + std::io::Seek, P: kokone_ssc32::Port>(
         ));
     }
     if let Some(stream) = live.rerun {
-        let dropped = stream.dropped();
-        if dropped > 0 {
-            let line = format!(
-                "live stream: {dropped} messages dropped from the rerun stream (its queue of {} was full); the recording holds them all",
-                kokone_rerun::LIVE_QUEUE_MESSAGES
-            );
-            session.log(LogLevel::Warning, &line)?;
-        }
+        dropped(session, stream.dropped(), "rerun", kokone_rerun::LIVE_QUEUE_MESSAGES)?;
         let report = stream.finish();
         io::info(&format!("rerun: {} messages streamed, {} dropped", report.logged, report.dropped));
     }
