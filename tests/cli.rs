@@ -324,3 +324,28 @@ fn an_unreachable_rerun_viewer_is_said_and_the_session_goes_on() {
     refused(&["walk", "--rerun-connect", "not-a-url"], "is not a rerun URL");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn rerun_spawn_without_a_viewer_program_is_said_and_the_session_goes_on() {
+    // rerun's spawn connects to whatever listens on its port (9876) instead of starting a
+    // viewer: with the port taken, there is nothing to test here.
+    if std::net::TcpListener::bind("127.0.0.1:9876").is_err() {
+        return;
+    }
+    let dir = common::scratch("rerun-spawn-missing");
+    let out = dir.join("walk.mcap");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_kokone"))
+        .args(["walk", "--solver", "analytic", "--rerun-spawn", "--out", out.to_str().unwrap()])
+        .env("PATH", &dir)
+        .output()
+        .expect("run kokone");
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    let line = stderr
+        .lines()
+        .find(|l| l.contains("--rerun-spawn could not start a viewer"))
+        .unwrap_or_else(|| panic!("{stderr}"));
+    assert!(line.contains("on the PATH (pip install rerun-sdk==") && line.contains("goes on without rerun"), "{line}");
+    assert_eq!(common::inspect(&out)["complete"], true);
+    std::fs::remove_dir_all(&dir).ok();
+}

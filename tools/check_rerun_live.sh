@@ -3,7 +3,7 @@
 # rerun-sdk (a gRPC server that saves what it receives): the saved stream, written out by the
 # CLI's own `rrd merge`, passes `rerun rrd verify` and holds the same entities as
 # `kokone export rerun` of the session's recording (the entity lists of `rerun rrd stats`),
-# the default blueprint (six views) included in both.
+# the default blueprint (seven views) included in both.
 #   bash tools/check_rerun_live.sh KOKONE_BINARY
 set -euo pipefail
 kokone=$1
@@ -25,21 +25,14 @@ done
   --out "$scratch/walk.mcap" > /dev/null 2> "$scratch/walk.err"
 sleep 1
 kill -TERM "$server"; wait "$server" || true
-"$cli" rrd merge "$scratch/received.rrd" -o "$scratch/live.rrd" 2> /dev/null
-"$cli" rrd verify "$scratch/live.rrd"
 "$kokone" export rerun "$scratch/walk.mcap" "$scratch/file.rrd" > /dev/null
-entities() { "$cli" rrd stats "$1" 2>/dev/null | awk '/^Num chunks per entity/ {on=1; getline; next} on && NF==0 {exit} on {sub(/:.*/, ""); print}' | sort; }
-# The blueprint's own entities (views and containers, named by random ids) are counted apart.
-layout='^/(container|view|viewport|time_panel|blueprint_panel|selection_panel|top_panel)(/|$)'
-entities "$scratch/live.rrd" | grep -Ev "$layout" > "$scratch/live.txt" || true
-entities "$scratch/file.rrd" | grep -Ev "$layout" > "$scratch/file.txt" || true
-if ! diff -u "$scratch/file.txt" "$scratch/live.txt"; then
-  echo "rerun live: the streamed entities differ from the file export's" >&2
-  exit 1
-fi
+. "$(dirname "$0")/rrd_entities.sh"
+same_entities "$cli" "$scratch/received.rrd" "$scratch/file.rrd" "rerun live"
+cp "$scratch/received-merged.rrd" "$scratch/live.rrd"
+entities() { rrd_entities "$cli" "$1"; }
 views() { entities "$1" | grep -cE '^/view/[^/]+$' || true; }
-if [ "$(views "$scratch/live.rrd")" != 6 ] || [ "$(views "$scratch/file.rrd")" != 6 ]; then
-  echo "rerun live: the blueprint's six views are not in both ($(views "$scratch/live.rrd") live, $(views "$scratch/file.rrd") file)" >&2
+if [ "$(views "$scratch/live.rrd")" != 7 ] || [ "$(views "$scratch/file.rrd")" != 7 ]; then
+  echo "rerun live: the blueprint's seven views are not in both ($(views "$scratch/live.rrd") live, $(views "$scratch/file.rrd") file)" >&2
   exit 1
 fi
-echo "rerun live: the stream received by the rerun CLI ($locked) verifies and holds the file export's $(wc -l < "$scratch/file.txt") entities and its blueprint (six views); $(grep -o 'rerun: .*' "$scratch/walk.err" | tail -1)"
+echo "rerun live: the stream received by the rerun CLI ($locked) verifies and holds the file export's $(wc -l < "$scratch/file.txt") entities and its blueprint (seven views); $(grep -o 'rerun: .*' "$scratch/walk.err" | tail -1)"

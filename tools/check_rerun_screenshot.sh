@@ -3,7 +3,7 @@
 # web viewer of the pinned rerun-sdk (`rerun --web-viewer --bind 127.0.0.1`), rendered by
 # headless Chromium (SwiftShader WebGL, `&renderer=webgl`), a DevTools-protocol screenshot once
 # the wasm has loaded and drawn. Fails if the viewer never finishes loading; the picture is
-# written to OUT.png (tools/screenshots/ holds the one the README shows).
+# written to OUT.png (docs/images/ holds the ones the README shows).
 #   bash tools/check_rerun_screenshot.sh KOKONE_BINARY RECORDING.mcap OUT.png
 set -euo pipefail
 kokone=$1 recording=$2 out=$3
@@ -24,7 +24,7 @@ for _ in $(seq 100); do
   sleep 0.1
 done
 url="http://127.0.0.1:$web/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A$grpc%2Fproxy&renderer=webgl"
-node "$here/foxglove/screenshot.mjs" /usr/bin/chromium "$url" "$out" --width 1600 --height 1000
+node "$here/foxglove/screenshot.mjs" /usr/bin/chromium "$url" "$out" --width 1600 --height 1000 --settle-s "${KOKONE_SCREENSHOT_SETTLE_S:-8}" ${KOKONE_SCREENSHOT_WHEEL:+--wheel "$KOKONE_SCREENSHOT_WHEEL"}
 size=$(stat -c %s "$out")
 # The loading screen is a dark page of some 9 kB; a drawn viewer is far larger.
 if [ "$size" -lt 60000 ]; then

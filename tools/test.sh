@@ -4,7 +4,8 @@
 # a recording read by the Python `mcap` package, its Foxglove messages validated against
 # @foxglove/schemas, the URDF's kinematics by yourdfpy, and the SVG pictures rendered by
 # rsvg-convert, its rerun export by `rerun rrd verify`, replay's keys in a tmux terminal, live
-# Foxglove streaming and `kokone serve` by @foxglove/ws-protocol's client, and
+# Foxglove streaming and `kokone serve` by @foxglove/ws-protocol's client, live rerun by the rerun
+# CLI (--rerun-connect; --rerun-spawn with the real viewer under Xvfb), and
 # recovered damaged goldens by the Python `mcap` package, the simulator by MuJoCo (the Python
 # `mujoco` package). Missing Python/npm/Debian packages
 # are installed.
@@ -16,9 +17,13 @@ cargo test --release --workspace --locked
 
 python3 -c 'import mcap, yourdfpy, mujoco, scipy, jsonschema' 2>/dev/null || python3 -m pip install --quiet --disable-pip-version-check 'mcap==1.6.0' 'yourdfpy==0.0.60' 'mujoco==3.3.0' 'scipy==1.17.1' 'jsonschema==4.26.0'
 # Debian packages: rsvg-convert renders the SVGs, tmux gives the keyboard check a terminal,
-# Chromium renders the rerun web viewer.
+# Chromium renders the rerun web viewer, Xvfb and Mesa's software Vulkan give the native
+# rerun viewer (--rerun-spawn) a display. need_deb COMMAND-OR-/PATH PACKAGE.
 need_deb() {
-  command -v "$1" >/dev/null && return 0
+  case "$1" in
+    /*) [ -e "$1" ] && return 0 ;;
+    *) command -v "$1" >/dev/null && return 0 ;;
+  esac
   if [ "$(id -u)" = 0 ]; then
     (apt-get install -y -q "$2" || (apt-get update -q && apt-get install -y -q "$2")) >/dev/null
   else
@@ -29,6 +34,8 @@ need_deb() {
 need_deb rsvg-convert librsvg2-bin
 need_deb tmux tmux
 need_deb chromium chromium
+need_deb Xvfb xvfb
+need_deb /usr/share/vulkan/icd.d/lvp_icd.x86_64.json mesa-vulkan-drivers
 kokone="$CARGO_TARGET_DIR/release/kokone"
 scratch=$(mktemp -d)
 trap 'rm -rf "$scratch"' EXIT
@@ -46,6 +53,7 @@ bash tools/check_rrd.sh "$kokone" "$scratch/zmp.mcap"
 bash tools/check_keyboard.sh "$kokone" recordings/walk-analytic.mcap
 bash tools/check_live.sh "$kokone"
 bash tools/check_rerun_live.sh "$kokone"
+bash tools/check_rerun_spawn.sh "$kokone"
 bash tools/check_rerun_screenshot.sh "$kokone" recordings/walk-zmp.mcap "$scratch/rerun-walk-zmp.png"
 for golden in recordings/*.mcap; do bash tools/check_recover.sh "$kokone" "$golden"; done
 # The simulator against MuJoCo: the sanity cases (the stance held, tilted 5° and 20° at the start,
@@ -62,6 +70,8 @@ done
 # The dynamic walk (20 steps at 5 cm/s, a frame every 20 ms) in both engines.
 "$kokone" walk --gait zmp --solver analytic --sim --out "$scratch/sim-zmp.mcap" > /dev/null
 python3 tools/check_sim_mujoco.py "$scratch"/sim-*.mcap recordings/sim-*.mcap
+# The simulated robot's link boxes beside the planned one's, in rerun.
+bash tools/check_rrd.sh "$kokone" "$scratch/sim-walk-ga-seed1.mcap"
 # The ZMP preview controller against scipy's Riccati solver.
 python3 tools/check_preview.py "$kokone"
 "$kokone" plot "$scratch/walk.mcap" --out "$scratch/plots" > /dev/null

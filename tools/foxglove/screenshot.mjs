@@ -1,7 +1,8 @@
 // A screenshot of a page as a person would see it, through headless Chromium's DevTools
 // protocol (over the `ws` package): opens URL, waits until the page's canvas has been drawn
-// and the loading text is gone (at most --timeout-s), lets it settle, and writes a PNG.
-//   node screenshot.mjs CHROMIUM URL OUT.png [--width 1600 --height 1000 --timeout-s 90 --settle-s 8]
+// and the loading text is gone (at most --timeout-s), optionally turns the mouse wheel at a
+// point (--wheel X,Y,DELTA: a person zooming a view out), lets it settle, and writes a PNG.
+//   node screenshot.mjs CHROMIUM URL OUT.png [--width 1600 --height 1000 --timeout-s 90 --settle-s 8 --wheel 400,400,600]
 import { spawn } from "node:child_process";
 import { mkdtempSync, writeFileSync } from "node:fs";
 import { tmpdir } from "node:os";
@@ -60,6 +61,16 @@ while (Date.now() - started < timeoutS * 1000) {
 }
 if (!ready) fail(`the page did not finish loading in ${timeoutS} s`);
 await sleep(settleS * 1000);
+const wheel = rest.indexOf("--wheel");
+if (wheel >= 0) {
+  const [x, y, deltaY] = rest[wheel + 1].split(",").map(Number);
+  await send("Input.dispatchMouseEvent", { type: "mouseMoved", x, y });
+  for (let i = 0; i < 4; i++) {
+    await send("Input.dispatchMouseEvent", { type: "mouseWheel", x, y, deltaX: 0, deltaY: deltaY / 4 });
+    await sleep(200);
+  }
+  await sleep(3000);
+}
 const shot = await send("Page.captureScreenshot", { format: "png" });
 writeFileSync(out, Buffer.from(shot.result.data, "base64"));
 process.stderr.write(`screenshot: ${out} after ${((Date.now() - started) / 1000).toFixed(1)} s\n`);

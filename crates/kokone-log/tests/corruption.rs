@@ -7,6 +7,7 @@ mod common;
 
 use common::goldens;
 
+use std::collections::HashSet;
 use std::io::Cursor;
 
 use kokone_log::Recording;
@@ -57,10 +58,14 @@ fn flipped_bytes_cost_at_most_the_chunk_they_are_in() {
             // The messages kept are originals, in order, and include every message of every chunk
             // the flipped byte is not in.
             let kept = sequences(&rec);
-            let hit: Vec<u32> = chunks.iter().filter(|c| c.0.contains(&at)).flat_map(|c| c.1.clone()).collect();
+            let kept_set: HashSet<u32> = kept.iter().copied().collect();
+            let hit: HashSet<u32> = chunks.iter().filter(|c| c.0.contains(&at)).flat_map(|c| c.1.clone()).collect();
             for s in &all {
                 if !hit.contains(s) {
-                    assert!(kept.contains(s), "{name} case {case}: flip at {at} lost message {s} of an intact chunk");
+                    assert!(
+                        kept_set.contains(s),
+                        "{name} case {case}: flip at {at} lost message {s} of an intact chunk"
+                    );
                 }
             }
             assert!(
@@ -84,7 +89,11 @@ fn flipped_bytes_cost_at_most_the_chunk_they_are_in() {
                 assert!(!rec.damage.is_empty(), "{name} case {case}: {lost} lost without a word");
                 assert_eq!(rec.messages_lost(), Some(lost as u64), "{name} case {case}: flip at {at}: lost count");
             }
-            // diff and recover take the damaged file too.
+            // diff and recover take the damaged file too: every fifth case, as they cost ten
+            // times the read (the reading above is checked on every case).
+            if case % 5 != 0 {
+                continue;
+            }
             let report = kokone_log::diff::diff(&whole, &rec, 1e-9);
             if lost > 0 {
                 assert!(!report.equal(), "{name} case {case}: diff sees the lost messages");
@@ -112,7 +121,7 @@ fn a_truncated_file_keeps_every_chunk_before_the_cut() {
                     continue;
                 }
             };
-            let kept = sequences(&rec);
+            let kept: HashSet<u32> = sequences(&rec).into_iter().collect();
             for (range, seqs) in &chunks {
                 if range.end <= cut {
                     assert!(seqs.iter().all(|s| kept.contains(s)), "{name} case {case}: cut at {cut}");

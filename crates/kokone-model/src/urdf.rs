@@ -32,16 +32,118 @@ fn inertial(robot: &Robot, frame: &str) -> String {
     )
 }
 
-fn box_visual(centre: Vector3<f64>, size: Vector3<f64>, material: &str) -> String {
-    format!(
-        "<visual><origin xyz=\"{} {} {}\" rpy=\"0 0 0\"/><geometry><box size=\"{} {} {}\"/></geometry><material name=\"{material}\"/></visual>",
-        centre.x, centre.y, centre.z, size.x, size.y, size.z
+/// What a link's visual is made of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Material {
+    /// The body: grey, as the servos and brackets.
+    Body,
+    /// A sole: blue.
+    Sole,
+}
+
+impl Material {
+    /// The URDF's name of the material.
+    pub fn name(self) -> &'static str {
+        match self {
+            Material::Body => "body",
+            Material::Sole => "sole",
+        }
+    }
+
+    /// Its colour, red, green, blue and alpha in 0–1.
+    pub fn rgba(self) -> [f64; 4] {
+        match self {
+            Material::Body => [0.75, 0.75, 0.8, 1.0],
+            Material::Sole => [0.2, 0.4, 0.9, 1.0],
+        }
+    }
+}
+
+/// One link's visual: a box, axis-aligned in the link's frame. The URDF's `<visual>` elements
+/// are these, so a viewer that draws them without reading the URDF (rerun) draws the same robot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkVisual {
+    /// The link (a `/tf` frame name).
+    pub link: String,
+    /// The box's centre in the link's frame.
+    pub centre_in_link_m: Vector3<f64>,
+    /// Its edge lengths along the link's x, y, z.
+    pub size_m: Vector3<f64>,
+    /// What it is made of.
+    pub material: Material,
+}
+
+/// The thickness of a bar drawn for a link.
+const BAR_M: f64 = 0.015;
+
+/// Every link's visual: the hip as a block, each leg and arm or head link as a bar to the next
+/// joint, each foot as its sole.
+pub fn visuals(robot: &Robot) -> Vec<LinkVisual> {
+    let d = robot.description();
+    let body = |link: String, centre: Vector3<f64>, size: Vector3<f64>| LinkVisual {
+        link,
+        centre_in_link_m: centre,
+        size_m: size,
+        material: Material::Body,
+    };
+    let mut out = vec![body(frames::HIP.to_string(), Vector3::new(0.0, 0.0, 0.07), Vector3::new(0.05, 0.09, 0.14))];
+    for joint in robot.articulated_joints() {
+        // Drawn as a bar to the next joint of the chain, if any, else from its masses' centre.
+        let next = robot.articulated_joints().iter().find(|c| c.parent == joint.link_frame);
+        let reach = next
+            .map(|c| c.origin_in_parent_m)
+            .or_else(|| robot.frame_mass(&joint.link_frame).map(|m| m.com_m * 2.0))
+            .unwrap_or_else(Vector3::zeros);
+        let size = reach.map(|v| if v.abs() > BAR_M { v.abs() } else { BAR_M * 1.5 });
+        out.push(body(joint.link_frame.clone(), reach / 2.0, size));
+    }
+    for side in Side::BOTH {
+        for (i, row) in robot.leg(side).dh.iter().enumerate() {
+            // A bar from this DH frame's origin back to the previous one.
+            let back = dh_fixed(row).inverse().translation.vector;
+            let size = back.map(|v| if v.abs() > 1e-9 { v.abs() } else { BAR_M });
+            out.push(body(frames::leg_link_frame(side, i + 1), back / 2.0, size));
+        }
+        let sole = d.foot.sole_centre_in_foot_m;
+        out.push(LinkVisual {
+            link: frames::foot_frame(side),
+            centre_in_link_m: Vector3::new(sole[0], sole[1], 0.002),
+            size_m: Vector3::new(d.foot.length_m, d.foot.width_m, 0.004),
+            material: Material::Sole,
+        });
+    }
+    out
+}
+
+/// The fixed part of a DH step, `Trans(a, 0, d)·Rot(x, α)`.
+fn dh_fixed(row: &crate::description::DhRow) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        nalgebra::Translation3::new(row.a_m, 0.0, row.d_m),
+        UnitQuaternion::from_euler_angles(row.alpha_rad, 0.0, 0.0),
     )
+}
+
+/// The `<visual>` element of `link`'s visual, if it has one.
+fn visual_element(visuals: &[LinkVisual], link: &str) -> String {
+    visuals.iter().find(|v| v.link == link).map_or(String::new(), |v| {
+        let (c, s) = (v.centre_in_link_m, v.size_m);
+        format!(
+            "<visual><origin xyz=\"{} {} {}\" rpy=\"0 0 0\"/><geometry><box size=\"{} {} {}\"/></geometry><material name=\"{}\"/></visual>",
+            c.x,
+            c.y,
+            c.z,
+            s.x,
+            s.y,
+            s.z,
+            v.material.name()
+        )
+    })
 }
 
 /// The URDF document of `robot`.
 pub fn urdf(robot: &Robot) -> String {
     let d = robot.description();
+    let visuals = visuals(robot);
     let mut s = String::new();
     let _ = writeln!(s, "<?xml version=\"1.0\"?>");
     let _ = writeln!(
@@ -50,16 +152,17 @@ pub fn urdf(robot: &Robot) -> String {
         d.name
     );
     let _ = writeln!(s, "<robot name=\"{}\">", d.name);
-    let _ = writeln!(s, "  <material name=\"body\"><color rgba=\"0.75 0.75 0.8 1\"/></material>");
-    let _ = writeln!(s, "  <material name=\"sole\"><color rgba=\"0.2 0.4 0.9 1\"/></material>");
+    for m in [Material::Body, Material::Sole] {
+        let [r, g, b, a] = m.rgba();
+        let _ = writeln!(s, "  <material name=\"{}\"><color rgba=\"{r} {g} {b} {a}\"/></material>", m.name());
+    }
     let _ = writeln!(
         s,
         "  <link name=\"{}\">{}{}</link>",
         frames::HIP,
-        box_visual(Vector3::new(0.0, 0.0, 0.07), Vector3::new(0.05, 0.09, 0.14), "body"),
+        visual_element(&visuals, frames::HIP),
         inertial(robot, frames::HIP)
     );
-    let thickness = 0.015;
     for joint in robot.articulated_joints() {
         let spec = d.other_joints.iter().find(|j| j.name == joint.name);
         let (min_rad, max_rad) = spec.map_or((0.0, 0.0), |j| (j.min_rad, j.max_rad));
@@ -80,18 +183,11 @@ pub fn urdf(robot: &Robot) -> String {
             d.servo_model.stall_torque_n_m.unwrap_or(0.4),
             d.servo_model.speed_rad_per_s
         );
-        // Drawn as a bar to the next joint of the chain, if any, else from its masses' centre.
-        let next = robot.articulated_joints().iter().find(|c| c.parent == joint.link_frame);
-        let reach = next
-            .map(|c| c.origin_in_parent_m)
-            .or_else(|| robot.frame_mass(&joint.link_frame).map(|m| m.com_m * 2.0))
-            .unwrap_or_else(Vector3::zeros);
-        let size = reach.map(|v| if v.abs() > thickness { v.abs() } else { thickness * 1.5 });
         let _ = writeln!(
             s,
             "  <link name=\"{}\">{}{}</link>",
             joint.link_frame,
-            box_visual(reach / 2.0, size, "body"),
+            visual_element(&visuals, &joint.link_frame),
             inertial(robot, &joint.link_frame)
         );
     }
@@ -120,22 +216,16 @@ pub fn urdf(robot: &Robot) -> String {
                 d.servo_model.stall_torque_n_m.unwrap_or(0.4),
                 d.servo_model.speed_rad_per_s
             );
-            let fixed = Isometry3::from_parts(
-                nalgebra::Translation3::new(row.a_m, 0.0, row.d_m),
-                UnitQuaternion::from_euler_angles(row.alpha_rad, 0.0, 0.0),
-            );
+            let fixed = dh_fixed(row);
             let _ = writeln!(
                 s,
                 "  <joint name=\"{link}_dh\" type=\"fixed\"><parent link=\"{rotor}\"/><child link=\"{link}\"/>{}</joint>",
                 origin(&fixed)
             );
-            // The link's geometry: a bar from this frame's origin back to the previous one.
-            let back = fixed.inverse().translation.vector;
-            let size = back.map(|v| if v.abs() > 1e-9 { v.abs() } else { thickness });
             let _ = writeln!(
                 s,
                 "  <link name=\"{link}\">{}{}</link>",
-                box_visual(back / 2.0, size, "body"),
+                visual_element(&visuals, &link),
                 inertial(robot, &link)
             );
             parent = link;
@@ -147,16 +237,7 @@ pub fn urdf(robot: &Robot) -> String {
             "  <joint name=\"{foot}_fixed\" type=\"fixed\"><parent link=\"{parent}\"/><child link=\"{foot}\"/>{}</joint>",
             origin(&(last.inverse() * f.hip_from_foot))
         );
-        let sole = d.foot.sole_centre_in_foot_m;
-        let _ = writeln!(
-            s,
-            "  <link name=\"{foot}\">{}</link>",
-            box_visual(
-                Vector3::new(sole[0], sole[1], 0.002),
-                Vector3::new(d.foot.length_m, d.foot.width_m, 0.004),
-                "sole"
-            )
-        );
+        let _ = writeln!(s, "  <link name=\"{foot}\">{}</link>", visual_element(&visuals, &foot));
     }
     let _ = writeln!(s, "</robot>");
     s

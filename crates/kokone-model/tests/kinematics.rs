@@ -219,3 +219,40 @@ fn four_lane_fk_matches_the_scalar_fk() {
     }
     assert!(worst < 1e-14, "largest difference {worst}");
 }
+
+/// Each leg link's box is the bar from its DH frame's origin back to the previous frame's, at
+/// any joint angles; every link of the URDF that is not a base or a rotor has exactly its box.
+#[test]
+fn link_visuals_are_the_bars_between_frames_and_the_urdfs_boxes() {
+    use kokone_model::frames::{Side, foot_frame, leg_link_frame};
+    use kokone_model::urdf::{Material, urdf, visuals};
+    let robot = Robot::kokone();
+    let visuals = visuals(&robot);
+    let q = [1.1, 1.9, 1.2, -0.7, 0.4, -0.3];
+    for side in Side::BOTH {
+        let f = robot.leg(side).frames(&q);
+        for i in 0..6 {
+            let v = visuals.iter().find(|v| v.link == leg_link_frame(side, i + 1)).expect("a leg link's box");
+            let previous = if i == 0 { f.hip_from_base } else { f.hip_from_links[i - 1] };
+            let back = (f.hip_from_links[i].inverse() * previous).translation.vector;
+            assert!((2.0 * v.centre_in_link_m - back).norm() < 1e-12, "{side} link {}: {back:?}", i + 1);
+            assert_eq!(v.material, Material::Body);
+        }
+        let sole = visuals.iter().find(|v| v.link == foot_frame(side)).expect("a sole");
+        let d = &robot.description().foot;
+        assert_eq!(
+            (sole.material, sole.size_m.x, sole.size_m.y),
+            (Material::Sole, d.length_m, d.width_m),
+            "{side} sole"
+        );
+    }
+    let text = urdf(&robot);
+    let links: Vec<&str> = text.lines().filter_map(|l| l.trim().strip_prefix("<link name=\"")).collect();
+    for line in &links {
+        let name = &line[..line.find('"').unwrap()];
+        let expected = usize::from(!(name.ends_with("_leg_base") || name.ends_with("_rotor")));
+        assert_eq!(visuals.iter().filter(|v| v.link == name).count(), expected, "{name}");
+        assert_eq!(line.matches("<visual>").count(), expected, "{name}");
+    }
+    assert_eq!(visuals.len(), links.iter().filter(|l| l.contains("<visual>")).count());
+}

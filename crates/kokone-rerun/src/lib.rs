@@ -7,9 +7,11 @@
 //! | entity | from | what |
 //! |---|---|---|
 //! | `world/hip/<side>_leg_base/…/<side>_foot` | `/tf` | every link frame, as a chain of `Transform3D` |
+//! | `…/<link>/visual` | `/robot_description`, `/tf`, `/sim/tf` | each link's box, the URDF's visual (logged once, with the frame's first transform; the simulated robot's orange) |
 //! | `world/scene/robot`, `…/centre_of_mass`, `…/support_polygon`, `…/foot_targets` | `/scene` | legs (line strips), soles (boxes), CoM and its ground projection, support polygon, foot targets (points) |
 //! | `world/targets/feet` | `/plan/targets` | the planned feet, to compare with the reached soles |
 //! | `ga/pose_<k>/<leg>/best_fitness`, `…/mean_fitness` | `/ik/ga/generation` | scalar series |
+//! | `ga/convergence/<leg>` | `/ik/ga/generation` | the latest solve's best fitness against its generation (a bar chart of log₁₀ fitness), at the solve's time |
 //! | `joints/<joint>` | `/joint_states` | joint angles, degrees |
 //! | `pulses/<joint>` | `/ssc32/command` | servo pulses, µs |
 //! | `ssc32/commands`, `log`, `plan` | `/ssc32/command`, `/log`, `/plan/targets` | text logs |
@@ -27,6 +29,7 @@ use kokone_log::foxglove::{FrameTransforms, JointStates, Log, SceneUpdate};
 use kokone_log::messages::{GaGeneration, PlanCom, PlanFootsteps, PlanTarget, PlanZmp, Ssc32Command};
 use kokone_log::reader::RecordedMessage;
 use kokone_log::{Recording, Topic};
+use kokone_model::urdf::LinkVisual;
 
 /// Why an export failed.
 #[derive(Debug, thiserror::Error)]
@@ -42,6 +45,16 @@ pub enum RerunError {
     BadUrl {
         /// What was given.
         url: String,
+    },
+    /// `--rerun-spawn` could not start a viewer.
+    #[error(
+        "rerun: --rerun-spawn could not start a viewer ({reason}): put rerun {version} on the PATH (pip install rerun-sdk=={version})"
+    )]
+    SpawnFailed {
+        /// What the rerun SDK said (its first line).
+        reason: String,
+        /// The rerun version this build speaks.
+        version: String,
     },
     /// Nothing answers at the URL.
     #[error("rerun: no rerun viewer or server answers at {url}")]
@@ -73,23 +86,35 @@ fn v3(v: &kokone_log::foxglove::Vector3) -> [f32; 3] {
 
 /// The layout every export and live stream opens with, instead of the viewer's automatic one
 /// (a small plot per GA solve, the 3D view in a corner): the 3D view of the robot large on the
-/// left; on the right, one plot of the joint angles, one of every GA solve's best fitness, one
+/// left; on the right, one plot of the joint angles, one of the GA's convergence (the solve at
+/// the time cursor, and in a tab every solve's best fitness), one
 /// of a dynamic walk's sideways ZMPs and centre of mass, and the SSC-32 commands and `/log` as
 /// text; the `time` timeline.
 pub fn blueprint() -> rerun::blueprint::Blueprint {
     use rerun::blueprint::{
-        Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial3DView, Tabs, TextLogView,
-        TimePanel, TimeSeriesView, Vertical,
+        BarChartView, Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial3DView, Tabs,
+        TextLogView, TimePanel, TimeSeriesView, Vertical,
     };
     let robot = Spatial3DView::new("robot").with_origin("world");
     let joints = TimeSeriesView::new("joint angles (°)").with_origin("joints");
-    let ga = TimeSeriesView::new("GA best fitness, every pose and leg").with_contents(["ga/**/best_fitness"]);
+    // rerun plots every view on the time panel's timeline (rerun-io/rerun#6828), where a
+    // solve's generations share one instant: the solve at the time cursor is a bar chart
+    // against its generation; every solve's curve is in the next tab, for the `generation`
+    // timeline.
+    let ga: Vec<ContainerLike> = vec![
+        BarChartView::new("GA at this pose: log₁₀ best fitness per generation")
+            .with_contents(["ga/convergence/**"])
+            .into(),
+        TimeSeriesView::new("GA, every solve (choose the generation timeline)")
+            .with_contents(["ga/**/best_fitness"])
+            .into(),
+    ];
     let zmp = TimeSeriesView::new("ZMP and centre of mass, sideways (mm)").with_contents(["zmp/y_mm/**"]);
     let text: Vec<ContainerLike> = vec![
         TextLogView::new("SSC-32 commands").with_contents(["ssc32/commands"]).into(),
         TextLogView::new("/log").with_contents(["log", "plan", "sim/verdict"]).into(),
     ];
-    let right: Vec<ContainerLike> = vec![joints.into(), ga.into(), zmp.into(), Tabs::new(text).into()];
+    let right: Vec<ContainerLike> = vec![joints.into(), Tabs::new(ga).into(), zmp.into(), Tabs::new(text).into()];
     let root = Horizontal::new([robot.into(), Vertical::new(right).with_row_shares([0.3, 0.25, 0.2, 0.25]).into()])
         .with_column_shares([0.62, 0.38]);
     // The viewer's side panels (sources, blueprint tree, selection) start collapsed: the views
@@ -139,6 +164,7 @@ pub fn export_with_progress(
             progress(k + 1);
         }
     }
+    converter.finish(&stream)?;
     stream.flush_blocking().map_err(rr)?;
     progress(rec.messages.len());
     Ok(report)
@@ -156,7 +182,25 @@ pub struct Converter {
     pose_of_time: BTreeMap<u64, i64>,
     /// Generations seen per pose and leg (the `generation` timeline).
     generation_counter: BTreeMap<(u32, String), i64>,
+    /// The links' boxes, by frame name (from `/robot_description`).
+    visuals: BTreeMap<String, LinkVisual>,
+    /// The frame entities whose boxes are drawn.
+    drawn: std::collections::BTreeSet<String>,
+    /// The GA solve under way: its pose, leg, log time and every generation's best fitness.
+    solve: Option<Solve>,
 }
+
+/// A GA solve's generations, gathered until it ends to draw its convergence.
+#[derive(Debug)]
+struct Solve {
+    pose_index: u32,
+    leg: String,
+    log_time_ns: u64,
+    best_fitness: Vec<f64>,
+}
+
+/// The simulated robot's boxes: the planned robot's shape, orange and see-through.
+const SIM_BODY: [f64; 4] = [1.0, 0.55, 0.1, 0.45];
 
 impl Converter {
     /// A converter whose `time` timeline starts at log time `t0` (ns).
@@ -169,6 +213,28 @@ impl Converter {
         stream.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()).map_err(rr)
     }
 
+    /// Draws the GA solve under way, if any, as `ga/convergence/<leg>`: its best fitness
+    /// against its generation, at the solve's time, so that the plot follows the time cursor
+    /// from solve to solve. A solve ends at the next message that is not one of its
+    /// generations; the caller calls this once more after the last message.
+    pub fn finish(&mut self, stream: &rerun::RecordingStream) -> Result<(), RerunError> {
+        let Some(solve) = self.solve.take() else { return Ok(()) };
+        let pose = self.pose_of_time.range(..=solve.log_time_ns).next_back().map_or(0, |(_, p)| *p);
+        stream.set_duration_secs("time", (solve.log_time_ns.saturating_sub(self.t0)) as f64 / 1e9);
+        stream.set_time_sequence("pose", pose);
+        // log₁₀, as the fitness falls by four decades or more in a solve (a fitness of 0 is
+        // drawn at 10⁻⁶).
+        let decades: Vec<f64> = solve.best_fitness.iter().map(|f| f.max(1e-6).log10()).collect();
+        let colour = if solve.leg.starts_with('r') { [230, 80, 60] } else { [60, 120, 230] };
+        stream
+            .log(
+                format!("ga/convergence/{}", solve.leg),
+                &rerun::BarChart::new(decades.as_slice())
+                    .with_color(rerun::Color::from_rgb(colour[0], colour[1], colour[2])),
+            )
+            .map_err(rr)
+    }
+
     /// Logs one message's entities; whether it had any (a channel rerun shows).
     pub fn log(&mut self, stream: &rerun::RecordingStream, m: &RecordedMessage) -> Result<bool, RerunError> {
         let Some(topic) = m.kokone_topic() else { return Ok(false) };
@@ -177,13 +243,23 @@ impl Converter {
         {
             self.pose_of_time.entry(m.log_time_ns).or_insert(i64::from(t.pose_index));
         }
+        if topic != Topic::GaGeneration {
+            self.finish(stream)?;
+        }
         let pose = self.pose_of_time.range(..=m.log_time_ns).next_back().map_or(0, |(_, p)| *p);
         stream.set_duration_secs("time", (m.log_time_ns.saturating_sub(self.t0)) as f64 / 1e9);
         stream.set_time_sequence("pose", pose);
         let parents = &mut self.parents;
-        let generation_counter = &mut self.generation_counter;
         let mut converted = true;
         match topic {
+            Topic::RobotDescription => {
+                let description: kokone_model::description::RobotDescription = m.decode()?;
+                // A description the model refuses draws no boxes; the frames are still drawn.
+                if let Ok(robot) = kokone_model::Robot::new(description) {
+                    self.visuals =
+                        kokone_model::urdf::visuals(&robot).into_iter().map(|v| (v.link.clone(), v)).collect();
+                }
+            }
             Topic::Tf | Topic::SimTf => {
                 let tf: FrameTransforms = m.decode()?;
                 for t in &tf.transforms {
@@ -207,6 +283,28 @@ impl Converter {
                         t.rotation.z as f32,
                         t.rotation.w as f32,
                     ]);
+                    let link = t.child_frame_id.strip_prefix("sim/");
+                    if let Some(v) = self.visuals.get(link.unwrap_or(&t.child_frame_id))
+                        && self.drawn.insert(entity.clone())
+                    {
+                        let rgba = if link.is_some() { SIM_BODY } else { v.material.rgba() };
+                        let c = |k: usize| (rgba[k].clamp(0.0, 1.0) * 255.0).round() as u8;
+                        let f = |x: [f64; 3]| x.map(|v| v as f32);
+                        // Logged once, when the frame first is (not static: a box without its
+                        // frame's transform would sit at the origin, and the 3D view would
+                        // frame the scene on it).
+                        stream
+                            .log(
+                                format!("{entity}/visual"),
+                                &rerun::Boxes3D::from_centers_and_sizes(
+                                    [f(v.centre_in_link_m.into())],
+                                    [f(v.size_m.into())],
+                                )
+                                .with_colors([rerun::Color::from_unmultiplied_rgba(c(0), c(1), c(2), c(3))])
+                                .with_fill_mode(rerun::FillMode::Solid),
+                            )
+                            .map_err(rr)?;
+                    }
                     stream
                         .log(entity, &rerun::Transform3D::from_translation_rotation(v3(&t.translation), q))
                         .map_err(rr)?;
@@ -300,7 +398,22 @@ impl Converter {
             }
             Topic::GaGeneration => {
                 let g: GaGeneration = m.decode()?;
-                let n = generation_counter.entry((g.pose_index, g.leg.to_string())).or_insert(0);
+                let leg = g.leg.to_string();
+                if self.solve.as_ref().is_some_and(|s| (s.pose_index, s.leg.as_str()) != (g.pose_index, leg.as_str())) {
+                    self.finish(stream)?;
+                }
+                self.solve
+                    .get_or_insert_with(|| Solve {
+                        pose_index: g.pose_index,
+                        leg: leg.clone(),
+                        log_time_ns: m.log_time_ns,
+                        best_fitness: Vec::new(),
+                    })
+                    .best_fitness
+                    .push(g.best_fitness);
+                stream.set_duration_secs("time", (m.log_time_ns.saturating_sub(self.t0)) as f64 / 1e9);
+                stream.set_time_sequence("pose", pose);
+                let n = self.generation_counter.entry((g.pose_index, leg)).or_insert(0);
                 stream.set_time_sequence("generation", *n);
                 *n += 1;
                 let base = format!("ga/pose_{:03}/{}", g.pose_index, g.leg);
@@ -473,7 +586,11 @@ impl LiveRerun {
                 }
                 builder.connect_grpc_opts(url.clone()).map_err(|_| RerunError::BadUrl { url: url.clone() })?
             }
-            LiveTarget::Spawn => builder.spawn().map_err(rr)?,
+            LiveTarget::Spawn => builder.spawn().map_err(|e| RerunError::SpawnFailed {
+                // The SDK's first line; the rest is install advice, said in one line here.
+                reason: e.to_string().lines().next().unwrap_or_default().trim_end_matches('.').to_string(),
+                version: rerun::build_info().version.to_string(),
+            })?,
         };
         send_blueprint(&stream)?;
         let (sender, receiver) = std::sync::mpsc::sync_channel::<Queued>(LIVE_QUEUE_MESSAGES);
@@ -490,6 +607,9 @@ impl LiveRerun {
                     if matches!(c.log(&stream, &m), Ok(true)) {
                         logged += 1;
                     }
+                }
+                if let Some(c) = converter.as_mut() {
+                    let _ = c.finish(&stream);
                 }
                 let _ = stream.flush_blocking();
                 logged

@@ -111,9 +111,10 @@ pub fn start_live(robot: &Robot, live: &crate::args::LiveArgs) -> anyhow::Result
                 out.rerun = Some(stream);
             }
             Err(e @ kokone_rerun::RerunError::BadUrl { .. }) => return Err(e.into()),
-            Err(e) => io::warn(&format!(
+            Err(e @ kokone_rerun::RerunError::Unreachable { .. }) => io::warn(&format!(
                 "{e}; the session goes on without rerun (start a viewer: rerun, or use --rerun-spawn)"
             )),
+            Err(e) => io::warn(&format!("{e}; the session goes on without rerun")),
         }
     }
     Ok(out)
