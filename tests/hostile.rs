@@ -390,7 +390,9 @@ fn random_corruption_of_every_golden_recording_through_every_reader() {
         .filter(|n| n.ends_with(".mcap"))
         .collect();
     names.sort();
-    let cases = std::env::var("KOKONE_CORRUPTION_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(500usize);
+    // 250 per golden: five readers each, 11 250 runs, some 15 minutes on the CI's two cores (500
+    // took 30); KOKONE_CORRUPTION_CASES sets another count.
+    let cases = std::env::var("KOKONE_CORRUPTION_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(250usize);
     let started = Instant::now();
     let threads = std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(2, 4);
     std::thread::scope(|scope| {
