@@ -76,8 +76,13 @@ pub struct ExportReport {
 }
 
 fn color(c: &kokone_log::foxglove::Color) -> rerun::Color {
-    let b = |v: f64| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
-    rerun::Color::from_unmultiplied_rgba(b(c.r), b(c.g), b(c.b), b(c.a))
+    rgba_color([c.r, c.g, c.b, c.a])
+}
+
+/// Red, green, blue and alpha in 0–1 as a rerun colour.
+fn rgba_color(rgba: [f64; 4]) -> rerun::Color {
+    let [r, g, b, a] = rgba.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8);
+    rerun::Color::from_unmultiplied_rgba(r, g, b, a)
 }
 
 fn v3(v: &kokone_log::foxglove::Vector3) -> [f32; 3] {
@@ -194,7 +199,7 @@ pub struct Converter {
 #[derive(Debug)]
 struct Solve {
     pose_index: u32,
-    leg: String,
+    leg: kokone_model::Side,
     log_time_ns: u64,
     best_fitness: Vec<f64>,
 }
@@ -213,19 +218,25 @@ impl Converter {
         stream.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()).map_err(rr)
     }
 
+    /// Puts the stream's `time` and `pose` timelines at log time `t_ns`; returns the pose.
+    fn set_times(&self, stream: &rerun::RecordingStream, t_ns: u64) -> i64 {
+        let pose = self.pose_of_time.range(..=t_ns).next_back().map_or(0, |(_, p)| *p);
+        stream.set_duration_secs("time", (t_ns.saturating_sub(self.t0)) as f64 / 1e9);
+        stream.set_time_sequence("pose", pose);
+        pose
+    }
+
     /// Draws the GA solve under way, if any, as `ga/convergence/<leg>`: its best fitness
     /// against its generation, at the solve's time, so that the plot follows the time cursor
     /// from solve to solve. A solve ends at the next message that is not one of its
     /// generations; the caller calls this once more after the last message.
     pub fn finish(&mut self, stream: &rerun::RecordingStream) -> Result<(), RerunError> {
         let Some(solve) = self.solve.take() else { return Ok(()) };
-        let pose = self.pose_of_time.range(..=solve.log_time_ns).next_back().map_or(0, |(_, p)| *p);
-        stream.set_duration_secs("time", (solve.log_time_ns.saturating_sub(self.t0)) as f64 / 1e9);
-        stream.set_time_sequence("pose", pose);
+        self.set_times(stream, solve.log_time_ns);
         // log₁₀, as the fitness falls by four decades or more in a solve (a fitness of 0 is
         // drawn at 10⁻⁶).
         let decades: Vec<f64> = solve.best_fitness.iter().map(|f| f.max(1e-6).log10()).collect();
-        let colour = if solve.leg.starts_with('r') { [230, 80, 60] } else { [60, 120, 230] };
+        let colour = if solve.leg == kokone_model::Side::Right { [230, 80, 60] } else { [60, 120, 230] };
         stream
             .log(
                 format!("ga/convergence/{}", solve.leg),
@@ -246,9 +257,7 @@ impl Converter {
         if topic != Topic::GaGeneration {
             self.finish(stream)?;
         }
-        let pose = self.pose_of_time.range(..=m.log_time_ns).next_back().map_or(0, |(_, p)| *p);
-        stream.set_duration_secs("time", (m.log_time_ns.saturating_sub(self.t0)) as f64 / 1e9);
-        stream.set_time_sequence("pose", pose);
+        self.set_times(stream, m.log_time_ns);
         let parents = &mut self.parents;
         let mut converted = true;
         match topic {
@@ -288,7 +297,6 @@ impl Converter {
                         && self.drawn.insert(entity.clone())
                     {
                         let rgba = if link.is_some() { SIM_BODY } else { v.material.rgba() };
-                        let c = |k: usize| (rgba[k].clamp(0.0, 1.0) * 255.0).round() as u8;
                         let f = |x: [f64; 3]| x.map(|v| v as f32);
                         // Logged once, when the frame first is (not static: a box without its
                         // frame's transform would sit at the origin, and the 3D view would
@@ -300,7 +308,7 @@ impl Converter {
                                     [f(v.centre_in_link_m.into())],
                                     [f(v.size_m.into())],
                                 )
-                                .with_colors([rerun::Color::from_unmultiplied_rgba(c(0), c(1), c(2), c(3))])
+                                .with_colors([rgba_color(rgba)])
                                 .with_fill_mode(rerun::FillMode::Solid),
                             )
                             .map_err(rr)?;
@@ -398,22 +406,21 @@ impl Converter {
             }
             Topic::GaGeneration => {
                 let g: GaGeneration = m.decode()?;
-                let leg = g.leg.to_string();
-                if self.solve.as_ref().is_some_and(|s| (s.pose_index, s.leg.as_str()) != (g.pose_index, leg.as_str())) {
+                if self.solve.as_ref().is_some_and(|s| (s.pose_index, s.leg) != (g.pose_index, g.leg)) {
                     self.finish(stream)?;
                 }
                 self.solve
                     .get_or_insert_with(|| Solve {
                         pose_index: g.pose_index,
-                        leg: leg.clone(),
+                        leg: g.leg,
                         log_time_ns: m.log_time_ns,
                         best_fitness: Vec::new(),
                     })
                     .best_fitness
                     .push(g.best_fitness);
-                stream.set_duration_secs("time", (m.log_time_ns.saturating_sub(self.t0)) as f64 / 1e9);
-                stream.set_time_sequence("pose", pose);
-                let n = self.generation_counter.entry((g.pose_index, leg)).or_insert(0);
+                // Finishing the previous solve moved the timelines to its time.
+                self.set_times(stream, m.log_time_ns);
+                let n = self.generation_counter.entry((g.pose_index, g.leg.to_string())).or_insert(0);
                 stream.set_time_sequence("generation", *n);
                 *n += 1;
                 let base = format!("ga/pose_{:03}/{}", g.pose_index, g.leg);
