@@ -106,9 +106,43 @@ pub struct GaOptions {
     /// RNG seed. Run `k` of a solve draws from the seed's ChaCha8 stream `k`.
     pub seed: u64,
     /// Threads the runs may use (0 = every core). Runs are independent and the first converged
-    /// one wins in run order, so the result is the same for any number: not recorded.
+    /// one wins in run order, so the result is the same for any number: not recorded. The first
+    /// run always runs on the caller's thread; threads start only for the restarts after it.
     #[serde(skip)]
     pub threads: usize,
+    /// A flag that stops the solve when raised (Ctrl-C): the best so far is returned, marked
+    /// [`GaResult::interrupted`]. Not recorded.
+    #[serde(skip)]
+    pub stop: StopFlag,
+}
+
+/// A caller's stop flag for a solve ([`GaOptions::stop`]); the default never stops. Options
+/// with different flags compare equal: the flag is not part of what is solved.
+#[derive(Clone, Copy, Default)]
+pub struct StopFlag(Option<&'static std::sync::atomic::AtomicBool>);
+
+impl StopFlag {
+    /// A flag that stops the solve once `flag` is true.
+    pub fn new(flag: &'static std::sync::atomic::AtomicBool) -> Self {
+        StopFlag(Some(flag))
+    }
+
+    /// Whether the solve should stop now.
+    pub fn raised(&self) -> bool {
+        self.0.is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
+    }
+}
+
+impl PartialEq for StopFlag {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for StopFlag {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() { "StopFlag(set)" } else { "StopFlag(none)" })
+    }
 }
 
 impl Default for GaOptions {
@@ -148,6 +182,7 @@ impl GaOptions {
             warm_sigma_rad: 0.05,
             seed: 0,
             threads: 0,
+            stop: StopFlag::default(),
         }
     }
 }
@@ -212,11 +247,17 @@ pub struct GaResult {
     pub evaluations: u64,
     /// Whether the joints are the polish's ([`GaOptions::polish`]) rather than a generation's.
     pub polished: bool,
+    /// Whether the solve was stopped by its [`GaOptions::stop`] flag before it ended.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub interrupted: bool,
 }
 
 /// The largest population a solve accepts (a population of 100 000 legs takes about 10 MB of
 /// buffers; anything larger is a typo, not a search).
 pub const MAX_POPULATION: usize = 100_000;
+
+/// The most restarts a solve accepts (each is a whole run: more is a typo, not a search).
+pub const MAX_RESTARTS: u32 = 100_000;
 
 /// Invalid options: the only error of the GA (not converging is a result).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -252,6 +293,12 @@ impl GaOptions {
         check("sigma_divisor", self.sigma_divisor, self.sigma_divisor > 0.0, "positive")?;
         check("target_fitness", self.target_fitness, self.target_fitness >= 0.0, "non-negative")?;
         check("max_generations", self.max_generations as f64, self.max_generations >= 1, "at least 1")?;
+        check(
+            "max_restarts",
+            f64::from(self.max_restarts),
+            self.max_restarts <= MAX_RESTARTS,
+            "at most 100000",
+        )?;
         check("stall_ratio", self.stall_ratio, self.stall_ratio > 0.0 && self.stall_ratio <= 1.0, "in (0, 1]")?;
         check("warm_sigma_rad", self.warm_sigma_rad, self.warm_sigma_rad >= 0.0, "non-negative")?;
         Ok(())
@@ -327,20 +374,30 @@ pub fn solve_from(
     }
     .min(usize::try_from(runs).unwrap_or(usize::MAX));
     let mut total = Total::default();
-    if threads <= 1 {
-        for restart in 0..runs {
-            let outcome = problem.run(restart, &|| false, observer);
-            if total.add(restart, &outcome, options) {
-                break;
+    let stop = || options.stop.raised();
+    // The first run on this thread: most solves end there, and a thread costs more than it.
+    let first = problem.run(0, &stop, observer);
+    let mut interrupted = first.cancelled;
+    if !total.add(0, &first, options) && !interrupted && runs > 1 {
+        if threads <= 1 {
+            for restart in 1..runs {
+                let outcome = problem.run(restart, &stop, observer);
+                interrupted = outcome.cancelled;
+                if outcome.cancelled || total.add(restart, &outcome, options) {
+                    break;
+                }
             }
-        }
-    } else {
-        for (restart, (outcome, reports)) in parallel_runs(&problem, runs, threads).into_iter().enumerate() {
-            for report in &reports {
-                observer.generation(report);
-            }
-            if total.add(restart as u32, &outcome, options) {
-                break;
+        } else {
+            let (done, stopped) = parallel_runs(&problem, 1..runs, threads);
+            interrupted = stopped;
+            for (restart, (outcome, reports)) in (1..).zip(done) {
+                for report in &reports {
+                    observer.generation(report);
+                }
+                if total.add(restart, &outcome, options) {
+                    interrupted = false;
+                    break;
+                }
             }
         }
     }
@@ -356,43 +413,47 @@ pub fn solve_from(
         converged: fitness <= options.target_fitness,
         evaluations: u64::from(total.generations) * options.population_size as u64,
         polished,
+        interrupted,
     })
 }
 
-/// The runs `0..runs` on `threads` threads, each run a pure function of its index (its own RNG
+/// The runs `runs` on `threads` threads, each run a pure function of its index (its own RNG
 /// stream), so the outcome is the sequential one whatever the threads: every run before the
-/// first converged one is complete; runs after it are cancelled and left out.
-fn parallel_runs(problem: &Problem<'_>, runs: u32, threads: usize) -> Vec<LoggedRun> {
+/// first converged one is complete; runs after it are cancelled and left out. Also says whether
+/// the options' stop flag cut the runs short.
+fn parallel_runs(problem: &Problem<'_>, runs: std::ops::Range<u32>, threads: usize) -> (Vec<LoggedRun>, bool) {
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicU32, Ordering};
-    let next = AtomicU32::new(0);
+    let next = AtomicU32::new(runs.start);
     let first_converged = AtomicU32::new(u32::MAX);
-    let done: Mutex<Vec<Option<LoggedRun>>> = Mutex::new(vec![None; runs as usize]);
+    let done: Mutex<Vec<Option<LoggedRun>>> = Mutex::new(vec![None; runs.len()]);
     std::thread::scope(|scope| {
-        for _ in 0..threads {
+        for _ in 0..threads.min(runs.len()) {
             scope.spawn(|| {
                 loop {
                     let restart = next.fetch_add(1, Ordering::Relaxed);
-                    if restart >= runs || restart > first_converged.load(Ordering::Acquire) {
+                    if restart >= runs.end || restart > first_converged.load(Ordering::Acquire) || problem.options.stop.raised() {
                         return;
                     }
                     let mut reports = Vec::new();
-                    let cancelled = || first_converged.load(Ordering::Relaxed) < restart;
+                    let cancelled = || first_converged.load(Ordering::Relaxed) < restart || problem.options.stop.raised();
                     let outcome = problem.run(restart, &cancelled, &mut |r: &GenerationReport| reports.push(*r));
                     if outcome.fitness <= problem.options.target_fitness {
                         first_converged.fetch_min(restart, Ordering::AcqRel);
                     }
                     if !outcome.cancelled {
                         let mut done = done.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-                        done[restart as usize] = Some((outcome, reports));
+                        done[(restart - runs.start) as usize] = Some((outcome, reports));
                     }
                 }
             });
         }
     });
     let done = done.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner);
-    // Up to the first gap: a gap is a cancelled run, which comes only after a converged one.
-    done.into_iter().map_while(|d| d).collect()
+    let stopped = problem.options.stop.raised();
+    // Up to the first gap: a gap is a cancelled run, which comes only after a converged one
+    // (or the stop flag).
+    (done.into_iter().map_while(|d| d).collect(), stopped)
 }
 
 /// A run and the reports it made, kept for the observer until the run's turn comes.

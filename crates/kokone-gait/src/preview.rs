@@ -22,6 +22,10 @@ use serde::{Deserialize, Serialize};
 use crate::GaitError;
 use kokone_model::statics::GRAVITY_M_S2;
 
+/// The highest centre of mass the controller is solved for (a cart-table model of anything
+/// taller is a typo; heights near `f64::MAX` overflow the model's matrices).
+pub const MAX_COM_HEIGHT_M: f64 = 100.0;
+
 /// The largest accepted ‖P − Riccati(P)‖ / ‖P‖ (Frobenius norms).
 pub const MAX_RELATIVE_RESIDUAL: f64 = 1e-11;
 
@@ -62,9 +66,15 @@ impl PreviewParams {
             self.period_s > 0.0 && self.period_s <= 0.1,
             "a control period in (0, 0.1] s",
         )?;
-        check("com_height_m", self.com_height_m, self.com_height_m > 0.0, "a positive height")?;
-        check("q_e", self.q_e, self.q_e > 0.0, "a positive weight")?;
-        check("r", self.r, self.r > 0.0, "a positive weight")?;
+        check(
+            "com_height_m",
+            self.com_height_m,
+            self.com_height_m > 0.0 && self.com_height_m <= MAX_COM_HEIGHT_M,
+            "a positive height of at most 100 m",
+        )?;
+        let weight = |w: f64| (1e-30..=1e30).contains(&w);
+        check("q_e", self.q_e, weight(self.q_e), "a positive weight in [1e-30, 1e30]")?;
+        check("r", self.r, weight(self.r), "a positive weight in [1e-30, 1e30]")?;
         check(
             "preview_s",
             self.preview_s,
@@ -140,7 +150,12 @@ fn gain(a: &Matrix4<f64>, b: &Vector4<f64>, r: f64, p: &Matrix4<f64>) -> RowVect
 fn newton_step(a: &Matrix4<f64>, b: &Vector4<f64>, q: &Matrix4<f64>, r: f64, p: &Matrix4<f64>) -> Option<Matrix4<f64>> {
     let k = gain(a, b, r, p);
     let ac = a - b * k;
-    if ac.complex_eigenvalues().iter().any(|l| l.norm() >= 1.0) {
+    if !ac.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    // A bounded Schur iteration: an unbounded one need not end on a badly scaled matrix.
+    let schur = nalgebra::linalg::Schur::try_new(ac, f64::EPSILON, 10_000)?;
+    if schur.complex_eigenvalues().iter().any(|l| l.norm() >= 1.0) {
         return None;
     }
     let rhs = q + k.transpose() * k * r;

@@ -243,11 +243,11 @@ impl LiveServer {
     }
 
     /// Waits until a client has subscribed to `channels` channels (and no more subscriptions
-    /// came for 200 ms), or `timeout` has passed; whether one did.
-    pub fn wait_for_subscriber(&self, channels: u64, timeout: Duration) -> bool {
+    /// came for 200 ms), or `timeout` has passed, or `stop()` says so; whether one did.
+    pub fn wait_for_subscriber(&self, channels: u64, timeout: Duration, stop: &dyn Fn() -> bool) -> bool {
         let started = Instant::now();
         let mut last = (0, Instant::now());
-        while started.elapsed() < timeout {
+        while started.elapsed() < timeout && !stop() {
             let n = self.subscriptions.load(Ordering::Relaxed);
             if n != last.0 {
                 last = (n, Instant::now());

@@ -12,7 +12,8 @@ use std::hint::black_box;
 use std::io::{BufReader, BufWriter};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use kokone_log::cut::{TopicFilter, cut};
+use kokone_log::cut::cut;
+use kokone_log::filter::TopicFilter;
 use kokone_log::{Recorder, Topic};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -8,7 +8,7 @@
 //! Unlike [`crate::read`], which keeps whatever a damaged file still holds, this reports every
 //! way the file departs from the format; a sound recording has no finding.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 
 use mcap::records::{ChunkIndex, MessageIndex, Record, op};
 use serde::Serialize;
@@ -25,6 +25,10 @@ pub struct Finding {
     pub what: String,
 }
 
+fn is_zero(n: &u64) -> bool {
+    *n == 0
+}
+
 /// What [`check`] found.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
 pub struct CheckReport {
@@ -36,6 +40,10 @@ pub struct CheckReport {
     pub messages: u64,
     /// Messages validated against a JSON Schema.
     pub validated: u64,
+    /// JSON messages nested too deeply to be validated against their schema (their syntax
+    /// checked): not a problem of the file, said beside the counts.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub too_deep_to_validate: u64,
     /// Every finding, in file order (the summary's after the data's).
     pub findings: Vec<Finding>,
 }
@@ -58,8 +66,16 @@ impl CheckReport {
         if self.findings.len() > limit {
             out += &format!("{file}: … and {} more\n", self.findings.len() - limit);
         }
+        let deep = if self.too_deep_to_validate > 0 {
+            format!(
+                "; {} nested more than {SERDE_DEPTH} deep: JSON, not validated",
+                self.too_deep_to_validate
+            )
+        } else {
+            String::new()
+        };
         let counts = format!(
-            "{} records, {} chunks, {} messages ({} validated against their schemas)",
+            "{} records, {} chunks, {} messages ({} validated against their schemas{deep})",
             self.records, self.chunks, self.messages, self.validated
         );
         if self.is_sound() {
@@ -106,7 +122,53 @@ struct Checker<'a> {
     attachments: u64,
     metadata: u64,
     validators: BTreeMap<u16, Option<jsonschema::Validator>>,
+    /// Each chunk's index in `chunks`, by offset.
+    chunk_at: BTreeMap<u64, usize>,
+    /// Whether the last chunk's message indexes were compared with its messages.
+    last_chunk_closed: bool,
 }
+
+/// What is wrong with a `jsonschema` schema's data, if anything: not JSON, or not a schema
+/// the validator can compile.
+fn jsonschema_problem(data: &[u8]) -> Option<String> {
+    let schema: serde_json::Value = match serde_json::from_slice(data) {
+        Ok(v) => v,
+        Err(e) => return Some(format!("its jsonschema data is not JSON ({e})")),
+    };
+    jsonschema::validator_for(&schema).err().map(|e| format!("its jsonschema data is not a valid JSON Schema ({e})"))
+}
+
+/// How deeply `data` nests arrays and objects (brackets outside strings), stopping at `limit`.
+fn nesting_depth(data: &[u8], limit: usize) -> usize {
+    let (mut depth, mut deepest, mut in_string, mut escaped) = (0usize, 0usize, false, false);
+    for &b in data {
+        if in_string {
+            match (escaped, b) {
+                (true, _) => escaped = false,
+                (false, b'\\') => escaped = true,
+                (false, b'"') => in_string = false,
+                _ => {}
+            }
+            continue;
+        }
+        match b {
+            b'"' => in_string = true,
+            b'[' | b'{' => {
+                depth += 1;
+                deepest = deepest.max(depth);
+                if deepest >= limit {
+                    return deepest;
+                }
+            }
+            b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    deepest
+}
+
+/// serde_json's nesting limit for a value: deeper messages are checked for syntax only.
+const SERDE_DEPTH: usize = 127;
 
 /// Checks a whole recording.
 pub fn check(bytes: &[u8]) -> CheckReport {
@@ -123,6 +185,8 @@ pub fn check(bytes: &[u8]) -> CheckReport {
         attachments: 0,
         metadata: 0,
         validators: BTreeMap::new(),
+        chunk_at: BTreeMap::new(),
+        last_chunk_closed: true,
     };
     c.run();
     c.report
@@ -162,7 +226,14 @@ impl Checker<'_> {
                 self.find(Some(at), format!("the first record is opcode 0x{opcode:02x}, not a header"));
             }
             self.report.records += 1;
-            self.records.insert(at, (opcode, 9 + len));
+            // Only what an index or the footer can point at is remembered (a file of millions of
+            // messages or message indexes is checked in memory bounded by its chunks).
+            if in_summary || matches!(opcode, op::CHUNK | op::ATTACHMENT | op::METADATA | op::DATA_END) {
+                self.records.insert(at, (opcode, 9 + len));
+            }
+            if opcode != op::MESSAGE_INDEX {
+                self.close_chunk();
+            }
             let next = pos + 9 + body.len();
             let record = match parse(opcode, body) {
                 Ok(r) => r,
@@ -267,6 +338,17 @@ impl Checker<'_> {
     fn declaration(&mut self, at: u64, record: Record<'_>, in_summary: bool) {
         match record {
             Record::Schema { header, data } => {
+                if header.id == 0 {
+                    self.find(
+                        Some(at),
+                        format!("schema {:?} has id 0, which MCAP reserves for \"no schema\"", header.name),
+                    );
+                }
+                if header.encoding == "jsonschema" && !self.schemas.contains_key(&header.id) {
+                    if let Some(problem) = jsonschema_problem(&data) {
+                        self.find(Some(at), format!("schema {} ({:?}): {problem}", header.id, header.name));
+                    }
+                }
                 let schema = (header.name.clone(), header.encoding.clone(), data.into_owned());
                 match self.schemas.get(&header.id) {
                     Some(known) if *known != schema => {
@@ -313,6 +395,8 @@ impl Checker<'_> {
             Record::ChunkIndex(index) => self.chunk_index(at, &index),
             Record::Statistics(s) => self.statistics(at, &s),
             Record::SummaryOffset(s) => match self.records.range(s.group_start..).next() {
+                // An empty group (the Python writer's for a kind it has none of).
+                _ if s.group_length == 0 => {}
                 Some((&start, &(opcode, _))) if start == s.group_start && opcode == s.group_opcode => {}
                 _ => self.find(
                     Some(at),
@@ -346,7 +430,15 @@ impl Checker<'_> {
     /// Kokone's own: a Kokone topic carries its schema, by name and encoding.
     fn kokone_channel(&mut self, at: u64, id: u16, (topic, schema_id, encoding): &(String, u16, String)) {
         let Some(kokone) = Topic::from_name(topic) else { return };
-        let Some((name, schema_encoding, _)) = self.schemas.get(schema_id) else { return };
+        let Some((name, schema_encoding, _)) = self.schemas.get(schema_id) else {
+            if *schema_id == 0 {
+                self.find(
+                    Some(at),
+                    format!("channel {id} ({topic}) has no schema; Kokone writes {} (jsonschema)", kokone.schema_name()),
+                );
+            }
+            return;
+        };
         if name != kokone.schema_name() || schema_encoding != "jsonschema" || encoding != "json" {
             self.find(
                 Some(at),
@@ -373,7 +465,7 @@ impl Checker<'_> {
             Ok(c) => c,
             Err(what) => {
                 self.find(Some(at), what);
-                self.chunks.push(seen);
+                self.push_chunk(seen);
                 return;
             }
         };
@@ -407,7 +499,45 @@ impl Checker<'_> {
             }
             pos += 9 + body.len();
         }
+        self.push_chunk(seen);
+    }
+
+    fn push_chunk(&mut self, seen: ChunkSeen) {
+        self.chunk_at.insert(seen.offset, self.chunks.len());
         self.chunks.push(seen);
+        self.last_chunk_closed = false;
+    }
+
+    /// The last chunk's message indexes (the records right after it) against its messages;
+    /// then its per-message lists are dropped: memory bounded by the chunks, not the messages.
+    fn close_chunk(&mut self) {
+        if self.last_chunk_closed {
+            return;
+        }
+        self.last_chunk_closed = true;
+        let Some(chunk) = self.chunks.last_mut() else { return };
+        let mut findings = Vec::new();
+        for (channel, (at, entries)) in &mut chunk.indexes {
+            let mut actual = chunk.messages.get(channel).cloned().unwrap_or_default();
+            actual.sort_unstable();
+            let mut listed = std::mem::take(entries);
+            listed.sort_unstable();
+            if listed != actual {
+                findings.push(Finding {
+                    offset: Some(*at),
+                    what: format!("the message index of channel {channel} for the chunk at byte {} lists {} messages that are not the chunk's {}", chunk.offset, listed.len(), actual.len()),
+                });
+            }
+        }
+        let unindexed: Vec<u16> = chunk.messages.keys().filter(|c| !chunk.indexes.contains_key(c)).copied().collect();
+        if !chunk.indexes.is_empty() && !unindexed.is_empty() {
+            findings.push(Finding {
+                offset: Some(chunk.offset),
+                what: format!("the chunk's messages on channels {unindexed:?} have no message index"),
+            });
+        }
+        chunk.messages = BTreeMap::new();
+        self.report.findings.extend(findings);
     }
 
     fn message(&mut self, at: u64, header: &mcap::records::MessageHeader, data: &[u8], in_chunk: Option<u64>) {
@@ -436,6 +566,16 @@ impl Checker<'_> {
         }
         self.last.insert(id, (header.log_time, header.sequence));
         if encoding != "json" {
+            return;
+        }
+        if nesting_depth(data, SERDE_DEPTH + 1) > SERDE_DEPTH {
+            // Valid JSON may nest deeper than a recursive parser (and a schema validator) can
+            // go: its syntax is checked by serde_json's iterative skipping, its schema not
+            // (counted and said).
+            self.report.too_deep_to_validate += 1;
+            if let Err(e) = serde_json::from_slice::<serde::de::IgnoredAny>(data) {
+                self.find(Some(at), format!("{topic}: message {}{place} is not JSON: {e}", header.sequence));
+            }
             return;
         }
         let value: serde_json::Value = match serde_json::from_slice(data) {
@@ -473,7 +613,7 @@ impl Checker<'_> {
     }
 
     fn chunk_index(&mut self, at: u64, index: &ChunkIndex) {
-        let Some(chunk) = self.chunks.iter().find(|c| c.offset == index.chunk_start_offset) else {
+        let Some(chunk) = self.chunk_at.get(&index.chunk_start_offset).map(|&i| &self.chunks[i]) else {
             self.find(
                 Some(at),
                 format!("a chunk index points at byte {}, where no chunk starts", index.chunk_start_offset),
@@ -538,38 +678,11 @@ impl Checker<'_> {
     /// After the whole file: every chunk's message indexes against its messages, and every
     /// chunk indexed when the summary indexes chunks.
     fn summary(&mut self) {
-        let mut findings = Vec::new();
-        let indexed: BTreeSet<u64> =
-            self.records.iter().filter(|(_, (opcode, _))| *opcode == op::CHUNK_INDEX).map(|(o, _)| *o).collect();
-        for chunk in &self.chunks {
-            for (channel, (at, entries)) in &chunk.indexes {
-                let actual = chunk.messages.get(channel).cloned().unwrap_or_default();
-                let mut sorted = actual.clone();
-                sorted.sort_unstable();
-                let mut listed = entries.clone();
-                listed.sort_unstable();
-                if listed != sorted {
-                    findings.push(Finding {
-                        offset: Some(*at),
-                        what: format!("the message index of channel {channel} for the chunk at byte {} lists {} messages that are not the chunk's {}", chunk.offset, entries.len(), actual.len()),
-                    });
-                }
-            }
-            let unindexed: Vec<u16> =
-                chunk.messages.keys().filter(|c| !chunk.indexes.contains_key(c)).copied().collect();
-            if !chunk.indexes.is_empty() && !unindexed.is_empty() {
-                findings.push(Finding {
-                    offset: Some(chunk.offset),
-                    what: format!("the chunk's messages on channels {unindexed:?} have no message index"),
-                });
-            }
+        self.close_chunk();
+        let indexed = self.records.values().filter(|(opcode, _)| *opcode == op::CHUNK_INDEX).count();
+        if indexed > 0 && indexed != self.chunks.len() {
+            let what = format!("{} chunks but {indexed} chunk indexes", self.chunks.len());
+            self.report.findings.push(Finding { offset: None, what });
         }
-        if !indexed.is_empty() && indexed.len() != self.chunks.len() {
-            findings.push(Finding {
-                offset: None,
-                what: format!("{} chunks but {} chunk indexes", self.chunks.len(), indexed.len()),
-            });
-        }
-        self.report.findings.extend(findings);
     }
 }

@@ -11,45 +11,8 @@ use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader};
 use serde::Serialize;
 
 use crate::error::{LogError, mcap_error};
+use crate::filter::TopicFilter;
 use crate::reader::{MAX_RECORD_BYTES, parse};
-
-/// Which topics a command takes: those matching an `include` pattern (all when there is none)
-/// and no `exclude` pattern. A pattern is a topic name, or a prefix ending in `*` (`/sim/*`).
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct TopicFilter {
-    /// Topics taken (empty: every topic).
-    pub include: Vec<String>,
-    /// Topics left out.
-    pub exclude: Vec<String>,
-}
-
-fn pattern_matches(pattern: &str, topic: &str) -> bool {
-    match pattern.strip_suffix('*') {
-        Some(prefix) => topic.starts_with(prefix),
-        None => pattern == topic,
-    }
-}
-
-impl TopicFilter {
-    /// Whether `topic` is taken.
-    pub fn matches(&self, topic: &str) -> bool {
-        (self.include.is_empty() || self.include.iter().any(|p| pattern_matches(p, topic)))
-            && !self.exclude.iter().any(|p| pattern_matches(p, topic))
-    }
-
-    /// Refuses a pattern that matches none of `topics` (a misspelt topic).
-    pub fn check(&self, topics: &[&str]) -> Result<(), LogError> {
-        match self.include.iter().chain(&self.exclude).find(|p| !topics.iter().any(|t| pattern_matches(p, t))) {
-            Some(p) => Err(LogError::NoSuchTopic { pattern: p.clone(), topics: topics.join(", ") }),
-            None => Ok(()),
-        }
-    }
-
-    /// Whether it takes every topic.
-    pub fn is_everything(&self) -> bool {
-        self.include.is_empty() && self.exclude.is_empty()
-    }
-}
 
 /// What a cut read and wrote.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
@@ -93,8 +56,11 @@ impl<R: Seek> Seek for Counting<R> {
 }
 
 fn io_error(context: &str) -> impl FnOnce(std::io::Error) -> LogError + '_ {
-    move |e| LogError::Mcap { context: context.to_string(), error: mcap::McapError::Io(e) }
+    move |e| LogError::NotARecording { what: format!("cannot read its {context} ({e})") }
 }
+
+/// The smallest file with a summary: magic, a header, a data end, a footer, magic.
+const SMALLEST_INDEXED_BYTES: u64 = 8 + 9 + 4 + 9 + 4 + 9 + 20 + 8;
 
 /// The summary section of `input`, through the footer.
 fn read_summary<R: Read + Seek>(input: &mut R) -> Result<mcap::Summary, LogError> {
@@ -140,6 +106,19 @@ pub fn cut<R: Read + Seek, W: Write + Seek>(
 ) -> Result<(W, CutReport), LogError> {
     let mut input = Counting { inner: input, read: 0 };
     let input_bytes = input.seek(SeekFrom::End(0)).map_err(io_error("size"))?;
+    let mut magic = [0u8; 8];
+    input.seek(SeekFrom::Start(0)).map_err(io_error("start"))?;
+    let have = input.read(&mut magic).map_err(io_error("start"))?;
+    if have < 8 || magic[..] != *mcap::MAGIC {
+        return Err(LogError::NotARecording {
+            what: if input_bytes == 0 { "it is empty".into() } else { "it does not start with the MCAP magic".into() },
+        });
+    }
+    if input_bytes < SMALLEST_INDEXED_BYTES {
+        return Err(LogError::NoIndex {
+            what: format!("it is {input_bytes} bytes, too short to hold a summary (truncated or unfinished?)"),
+        });
+    }
     let summary = read_summary(&mut input)?;
     let stats =
         summary.stats.clone().ok_or_else(|| LogError::NoIndex { what: "its summary has no statistics".into() })?;

@@ -18,6 +18,7 @@ pub mod check;
 pub mod cut;
 pub mod diff;
 mod error;
+pub mod filter;
 pub mod foxglove;
 pub mod messages;
 pub mod reader;

@@ -141,7 +141,7 @@ impl Recording {
     }
 
     /// Keeps only the channels and messages `filter` takes.
-    pub fn retain_topics(&mut self, filter: &crate::cut::TopicFilter) {
+    pub fn retain_topics(&mut self, filter: &crate::filter::TopicFilter) {
         self.channels.retain(|_, c| filter.matches(&c.topic));
         self.messages.retain(|m| filter.matches(&m.topic));
     }
@@ -366,7 +366,15 @@ pub(crate) fn chunk_content(header: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>
             decoder.take(want + 1).read_to_end(&mut out).map_err(|e| format!("zstd: {e}"))?;
             out
         }
-        other => return Err(format!("chunk compression {other:?} is not supported")),
+        "lz4" => {
+            let mut out = Vec::new();
+            lz4_flex::frame::FrameDecoder::new(data)
+                .take(want + 1)
+                .read_to_end(&mut out)
+                .map_err(|e| format!("lz4: {e}"))?;
+            out
+        }
+        other => return Err(format!("chunk compression {other:?} is not supported (MCAP has \"\", zstd and lz4)")),
     };
     if content.len() as u64 != want {
         return Err(format!("chunk holds {} bytes, its header says {want}", content.len()));

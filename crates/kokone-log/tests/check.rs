@@ -105,3 +105,87 @@ fn an_out_of_order_message_and_a_message_its_schema_refuses_are_found() {
     assert!(found(&report, "does not match its schema"), "{}", report.text("made", 20));
     assert_eq!(report.findings.len(), 2, "{}", report.text("made", 20));
 }
+
+/// A file of `channels` (topic, schema: (id-or-0, name, encoding, data)) each with one message.
+fn crafted(channels: &[(&str, Option<(&str, &str, &[u8])>, &[u8])]) -> Vec<u8> {
+    let mut w = mcap::WriteOptions::new().compression(None).create(Cursor::new(Vec::new())).unwrap();
+    for (i, (topic, schema, message)) in channels.iter().enumerate() {
+        let schema_id = match schema {
+            Some((name, encoding, data)) => w.add_schema(name, encoding, data).unwrap(),
+            None => 0,
+        };
+        let channel = w.add_channel(schema_id, topic, "json", &BTreeMap::new()).unwrap();
+        let header = mcap::records::MessageHeader { channel_id: channel, sequence: 0, log_time: i as u64, publish_time: i as u64 };
+        w.write_to_known_channel(&header, message).unwrap();
+    }
+    w.finish().unwrap();
+    w.into_inner().into_inner()
+}
+
+#[test]
+fn schemas_are_checked_where_they_are_declared() {
+    let point = br#"{"type":"object","properties":{"x":{"type":"number"}}}"#;
+    // A Kokone topic without a schema.
+    let report = check(&crafted(&[("/log", None, br#"{"message":"hi"}"#)]));
+    assert!(found(&report, "(/log) has no schema"), "{}", report.text("f", 20));
+    // /log with a schema that is not JSON.
+    let report = check(&crafted(&[("/log", Some(("foxglove.Log", "jsonschema", b"{not json")), br#"{}"#)]));
+    assert!(found(&report, "is not JSON"), "{}", report.text("f", 20));
+    // A foreign channel's schema that is not JSON, or not a JSON Schema, is said, not skipped.
+    let report = check(&crafted(&[("/theirs", Some(("their.Type", "jsonschema", b"[1,")), br#"{}"#)]));
+    assert!(found(&report, "not JSON"), "{}", report.text("f", 20));
+    let report = check(&crafted(&[("/theirs", Some(("their.Type", "jsonschema", br#"{"type":12}"#)), br#"{}"#)]));
+    assert!(found(&report, "not a valid JSON Schema"), "{}", report.text("f", 20));
+    // A sound foreign channel is validated.
+    let report = check(&crafted(&[("/theirs", Some(("their.Type", "jsonschema", point)), br#"{"x":1.5}"#)]));
+    assert!(report.is_sound() && report.validated == 1, "{}", report.text("f", 20));
+}
+
+#[test]
+fn the_reserved_schema_id_is_refused_and_deep_json_is_json() {
+    // Schema id 0 written by hand: the mcap writer never assigns it.
+    let mut bytes = crafted(&[("/theirs", Some(("their.Type", "jsonschema", br#"{"type":"object"}"#)), br#"{}"#)]);
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let id = *summary.schemas.keys().next().unwrap();
+    // Every schema record and the channel's schema id: the id's two bytes after their opcode's
+    // header, found by their values.
+    let le = id.to_le_bytes();
+    let mut patched = 0;
+    for at in 0..bytes.len() - 11 {
+        if bytes[at] == 0x03 && bytes[at + 9..at + 11] == le && bytes[at + 11..].starts_with(&10u32.to_le_bytes()) {
+            bytes[at + 9..at + 11].copy_from_slice(&[0, 0]);
+            patched += 1;
+        }
+    }
+    assert!(patched >= 1, "a schema record was patched");
+    let report = check(&bytes);
+    assert!(found(&report, "has id 0"), "{}", report.text("f", 20));
+    // JSON nested 129 and 100 000 deep is JSON (its schema not applied, and said).
+    for depth in [129, 100_000] {
+        let deep = format!("{}{}", "[".repeat(depth), "]".repeat(depth));
+        let report = check(&crafted(&[("/theirs", Some(("their.Type", "jsonschema", br#"{}"#)), deep.as_bytes())]));
+        assert!(report.is_sound(), "depth {depth}: {}", report.text("f", 20));
+        assert_eq!(report.too_deep_to_validate, 1);
+        assert!(report.text("f", 20).contains("nested more than 127 deep"));
+        let broken = format!("{}{}", "[".repeat(depth), "]".repeat(depth - 1));
+        let report = check(&crafted(&[("/theirs", Some(("their.Type", "jsonschema", br#"{}"#)), broken.as_bytes())]));
+        assert!(found(&report, "is not JSON"), "depth {depth}");
+    }
+}
+
+#[test]
+fn a_file_of_unchunked_messages_is_checked() {
+    // 200 000 unchunked messages (the binary's memory on such a file: tests/hostile2.rs).
+    let mut w = mcap::WriteOptions::new().use_chunks(false).create(Cursor::new(Vec::new())).unwrap();
+    let schema = w.add_schema("their.Type", "jsonschema", br#"{"type":"object"}"#).unwrap();
+    let channel = w.add_channel(schema, "/theirs", "json", &BTreeMap::new()).unwrap();
+    for i in 0..200_000u64 {
+        let header = mcap::records::MessageHeader { channel_id: channel, sequence: i as u32, log_time: i, publish_time: i };
+        w.write_to_known_channel(&header, b"{}").unwrap();
+    }
+    w.finish().unwrap();
+    let bytes = w.into_inner().into_inner();
+    let report = check(&bytes);
+    assert!(report.is_sound(), "{}", report.text("f", 20));
+    assert_eq!(report.messages, 200_000);
+}

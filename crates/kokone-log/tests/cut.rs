@@ -8,7 +8,8 @@ use common::golden;
 use std::io::Cursor;
 
 use kokone_log::LogError;
-use kokone_log::cut::{TopicFilter, cut};
+use kokone_log::cut::cut;
+use kokone_log::filter::TopicFilter;
 
 /// (topic, log time, sequence, payload) of every message.
 fn messages(bytes: &[u8]) -> Vec<(String, u64, u32, Vec<u8>)> {

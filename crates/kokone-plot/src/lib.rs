@@ -78,6 +78,18 @@ fn value_range<'p>(points: impl Iterator<Item = &'p (f64, f64)>, pad: f64) -> st
     if lo.is_finite() { (lo - pad)..(hi + pad) } else { -1.0..1.0 }
 }
 
+/// The largest magnitude an axis reaches: a recording may hold any finite number (±1e308), and
+/// an axis over such a span has no ticks to find (plotters searches for them without end).
+const AXIS_LIMIT: f64 = 1e12;
+
+/// `r` made drawable: its ends clamped to ±[`AXIS_LIMIT`], NaN taken as 0, a positive span.
+fn drawable(r: std::ops::Range<f64>) -> std::ops::Range<f64> {
+    let clamp = |v: f64| if v.is_nan() { 0.0 } else { v.clamp(-AXIS_LIMIT, AXIS_LIMIT) };
+    let (lo, hi) = (clamp(r.start), clamp(r.end));
+    let (lo, hi) = (lo.min(hi), lo.max(hi));
+    if hi - lo > 1e-9 * (1.0 + lo.abs().max(hi.abs())) { lo..hi } else { (lo - 1.0)..(hi + 1.0) }
+}
+
 /// A panel with time on x (s).
 type TimeChart<'a, 'b> = ChartContext<
     'a,
@@ -97,7 +109,7 @@ fn time_chart<'a, 'b>(
         .margin(10)
         .x_label_area_size(30)
         .y_label_area_size(50)
-        .build_cartesian_2d(t, y)
+        .build_cartesian_2d(drawable(t), drawable(y))
         .map_err(draw_error(picture))?;
     chart.configure_mesh().x_desc("time (s)").y_desc(y_desc).draw().map_err(draw_error(picture))?;
     Ok(chart)
@@ -190,7 +202,7 @@ fn footprints(targets: &[PlanTarget]) -> Result<String, PlotError> {
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(50)
-            .build_cartesian_2d((x0 - pad)..(x1 + pad), (y0 - pad)..(y1 + pad))
+            .build_cartesian_2d(drawable((x0 - pad)..(x1 + pad)), drawable((y0 - pad)..(y1 + pad)))
             .map_err(draw_error(P))?;
         chart.configure_mesh().x_desc("x, forward (mm)").y_desc("y, left (mm)").draw().map_err(draw_error(P))?;
         let green = RGBColor(40, 170, 80);
@@ -245,7 +257,7 @@ fn convergence(generations: &[GaGeneration]) -> Result<String, PlotError> {
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(60)
-            .build_cartesian_2d(0usize..longest, (1e-4f64..top).log_scale())
+            .build_cartesian_2d(0usize..longest, (1e-4f64..top.min(AXIS_LIMIT)).log_scale())
             .map_err(draw_error(P))?;
         chart
             .configure_mesh()

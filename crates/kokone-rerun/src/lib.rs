@@ -543,7 +543,16 @@ pub struct LiveReport {
     pub logged: u64,
     /// Messages dropped from the stream because its queue was full.
     pub dropped: u64,
+    /// Whether the viewer did not take the stream within [`LIVE_FINISH_TIMEOUT`] (what it has
+    /// not taken is lost to it; the recording holds it).
+    pub timed_out: bool,
 }
+
+/// The longest a session waits at its end for its rerun stream to be converted and flushed.
+pub const LIVE_FINISH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(3);
+
+/// The longest the stream's flush may take of that.
+const LIVE_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// Messages waiting to be converted, at most.
 pub const LIVE_QUEUE_MESSAGES: usize = 8192;
@@ -558,7 +567,8 @@ enum Queued {
 /// thread converts and logs.
 pub struct LiveRerun {
     sender: Option<std::sync::mpsc::SyncSender<Queued>>,
-    thread: Option<std::thread::JoinHandle<u64>>,
+    _thread: Option<std::thread::JoinHandle<()>>,
+    done: std::sync::mpsc::Receiver<(u64, bool)>,
     dropped: std::sync::Arc<std::sync::atomic::AtomicU64>,
 }
 
@@ -601,6 +611,9 @@ impl LiveRerun {
         };
         send_blueprint(&stream)?;
         let (sender, receiver) = std::sync::mpsc::sync_channel::<Queued>(LIVE_QUEUE_MESSAGES);
+        let (done_sender, done) = std::sync::mpsc::channel::<(u64, bool)>();
+        // The thread owns the stream to its end: a stream whose viewer does not answer blocks
+        // in its flush and in its drop, so neither happens on the session's thread.
         let thread = std::thread::Builder::new()
             .name("kokone-rerun".into())
             .spawn(move || {
@@ -618,11 +631,12 @@ impl LiveRerun {
                 if let Some(c) = converter.as_mut() {
                     let _ = c.finish(&stream);
                 }
-                let _ = stream.flush_blocking();
-                logged
+                let flushed = stream.flush_with_timeout(LIVE_FLUSH_TIMEOUT).is_ok();
+                let _ = done_sender.send((logged, flushed));
+                drop(stream);
             })
             .ok();
-        Ok(LiveRerun { sender: Some(sender), thread, dropped: std::sync::Arc::default() })
+        Ok(LiveRerun { sender: Some(sender), _thread: thread, done, dropped: std::sync::Arc::default() })
     }
 
     /// The session's tap: queues each message, never waits.
@@ -649,12 +663,26 @@ impl LiveRerun {
         self.dropped.load(std::sync::atomic::Ordering::Relaxed)
     }
 
-    /// Logs what is queued, flushes the stream, says what it did.
+    /// Logs what is queued and flushes the stream, waiting at most [`LIVE_FINISH_TIMEOUT`] in
+    /// all (a viewer never holds a session: one that does not take the stream is left to it);
+    /// says what it did.
     pub fn finish(mut self) -> LiveReport {
+        let deadline = std::time::Instant::now() + LIVE_FINISH_TIMEOUT;
         if let Some(sender) = self.sender.take() {
-            let _ = sender.send(Queued::End);
+            // The queue may be full behind a stalled stream: try until the deadline.
+            while let Err(std::sync::mpsc::TrySendError::Full(_)) = sender.try_send(Queued::End) {
+                if std::time::Instant::now() >= deadline {
+                    break;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
         }
-        let logged = self.thread.take().and_then(|t| t.join().ok()).unwrap_or(0);
-        LiveReport { logged, dropped: self.dropped() }
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        match self.done.recv_timeout(left) {
+            // The stream is dropped after its report, and its drop may still wait on the
+            // viewer: the thread is left to end on its own, not joined.
+            Ok((logged, flushed)) => LiveReport { logged, dropped: self.dropped(), timed_out: !flushed },
+            Err(_) => LiveReport { logged: 0, dropped: self.dropped(), timed_out: true },
+        }
     }
 }

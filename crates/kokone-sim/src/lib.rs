@@ -44,6 +44,25 @@ pub enum SimError {
         /// Largest accepted.
         max: f64,
     },
+    /// A servo too stiff (or too damped) for the physics step: the explicit servo torque would
+    /// grow without bound from step to step.
+    #[error(
+        "the servo ({stiffness_n_m_per_rad:.4} N·m/rad = stall torque ÷ full-torque error, damping {damping_n_m_s_per_rad} N·m·s/rad) is too stiff for the physics step of {dt_s} s with a rotor inertia of {rotor_inertia_kg_m2} kg·m²: at most {max_stiffness_n_m_per_rad:.4} N·m/rad and {max_damping_n_m_s_per_rad:.4} N·m·s/rad step stably; raise the full-torque error or lower the stall torque, the damping or the step"
+    )]
+    TooStiffForStep {
+        /// The servo's proportional gain.
+        stiffness_n_m_per_rad: f64,
+        /// Its damping.
+        damping_n_m_s_per_rad: f64,
+        /// The physics step.
+        dt_s: f64,
+        /// The rotor inertia, the least inertia a joint can have.
+        rotor_inertia_kg_m2: f64,
+        /// The stiffest servo that steps stably.
+        max_stiffness_n_m_per_rad: f64,
+        /// The most damping that steps stably.
+        max_damping_n_m_s_per_rad: f64,
+    },
     /// The robot description cannot be built as a body.
     #[error("the robot description cannot be simulated: {problem}")]
     Robot {
@@ -120,9 +139,47 @@ impl SimOptions {
         check("dt_s", self.dt_s, 1e-4, 0.005)?;
         check("substeps", self.substeps as f64, 1.0, 16.0)?;
         check("settle_s", self.settle_s, 0.0, 60.0)?;
+        self.check_step_stability()
+    }
+
+    /// Refuses a servo the step cannot integrate stably. The servo torque is applied explicitly
+    /// once per step; a joint's effective inertia is at least the rotor inertia (the armature
+    /// on its diagonal of the mass matrix), so its natural frequency is at most
+    /// `ω = √(k / I_rotor)`, and the step is stable for every joint while `ω·dt ≤`
+    /// [`MAX_OMEGA_DT`] and `c·dt / I_rotor ≤` [`MAX_DAMPING_DT`] (semi-implicit Euler: 2 for
+    /// each alone, a margin kept). Without a rotor inertia nothing is bounded here: the port's
+    /// blow-up check stands alone.
+    pub fn check_step_stability(&self) -> Result<(), SimError> {
+        let a = self.servo.rotor_inertia_kg_m2;
+        if a <= 0.0 {
+            return Ok(());
+        }
+        let k = self.servo.stiffness_n_m_per_rad();
+        let c = self.servo.damping_n_m_s_per_rad;
+        let dt = self.dt_s;
+        let max_k = MAX_OMEGA_DT * MAX_OMEGA_DT * a / (dt * dt);
+        let max_c = MAX_DAMPING_DT * a / dt;
+        if k > max_k || c > max_c {
+            return Err(SimError::TooStiffForStep {
+                stiffness_n_m_per_rad: k,
+                damping_n_m_s_per_rad: c,
+                dt_s: dt,
+                rotor_inertia_kg_m2: a,
+                max_stiffness_n_m_per_rad: max_k,
+                max_damping_n_m_s_per_rad: max_c,
+            });
+        }
         Ok(())
     }
 }
+
+/// The largest `ω·dt` of a servo's loop that [`SimOptions::validate`] accepts (the built-in
+/// Kokone's: 0.44).
+pub const MAX_OMEGA_DT: f64 = 1.5;
+
+/// The largest `c·dt / I` of a servo's damping that [`SimOptions::validate`] accepts (the
+/// built-in Kokone's: 0.52).
+pub const MAX_DAMPING_DT: f64 = 1.5;
 
 /// Collision groups: what touches what.
 const FLOOR: Group = Group::GROUP_1;

@@ -134,14 +134,24 @@ impl SimPort {
                     self.sim.command(&servo.joint, angle);
                 }
             }
-            self.sim.step();
+            // After a numerical blow-up the physics stops; the board's clock goes on.
+            if self.judge.blew_up_at_s.is_none() {
+                self.sim.step();
+            }
             self.steps += 1;
         }
     }
 
     fn record_state(&mut self, at: Duration) {
+        if self.judge.blew_up_at_s.is_some() {
+            return;
+        }
         let state = self.sim.state();
         self.judge.observe(&state, [self.sim.sole_centre_m(Side::Right), self.sim.sole_centre_m(Side::Left)]);
+        if self.judge.blew_up_at_s.is_some() {
+            // Not recorded: a blown-up state has no meaning (and NaN has no JSON).
+            return;
+        }
         if let Ok(json) = serde_json::to_vec(&state) {
             self.records.push(PortRecord { topic: "/sim/state", time: at, json });
         }
@@ -252,6 +262,11 @@ impl Port for SimPort {
 
     fn failure(&self) -> Option<String> {
         let v = self.verdict();
+        if let Some(at) = v.blew_up_at_s {
+            return Some(format!(
+                "the simulation blew up numerically at {at:.3} s (a non-finite or absurd state: not a fall) and stopped there; the servo is too stiff for the physics step: raise --servo-full-torque-error-deg or lower --servo-stall-torque-n-m"
+            ));
+        }
         v.fell.then(|| {
             format!(
                 "the simulated robot fell at {:.2} s (largest tilt {:.1}°); see /sim/verdict and /sim/state",
@@ -268,7 +283,11 @@ impl Port for SimPort {
             .map_or(String::new(), |p| format!(" (planned {:.1}, {:.1} cm)", p[0] * 100.0, p[1] * 100.0));
         Some(format!(
             "simulated: {} after {:.2} s; largest tilt {:.1}°, hip travel {:.1}, {:.1} cm{planned}, largest torque {:.0}% of stall ({}), foot slip {:.1} mm, centre of pressure inside the support {:.0}% of the time{}",
-            if v.fell { format!("FELL at {:.2} s", v.fell_at_s.unwrap_or(v.duration_s)) } else { "stood".into() },
+            match (v.blew_up_at_s, v.fell) {
+                (Some(at), _) => format!("BLEW UP numerically at {at:.3} s"),
+                (None, true) => format!("FELL at {:.2} s", v.fell_at_s.unwrap_or(v.duration_s)),
+                (None, false) => "stood".into(),
+            },
             v.duration_s,
             v.max_tilt_rad.to_degrees(),
             v.hip_travel_m[0] * 100.0,

@@ -73,6 +73,10 @@ pub struct Verdict {
     pub cop_inside_fraction: f64,
     /// Whether the soles ever touched each other.
     pub soles_touched: bool,
+    /// When the physics blew up numerically (a non-finite or absurd state), seconds of
+    /// simulated time; the simulation stopped there, and nothing after it is a verdict.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blew_up_at_s: Option<f64>,
     /// The simulator's options.
     pub options: crate::SimOptions,
 }
@@ -235,6 +239,30 @@ pub(crate) struct Judge {
     cop_inside_samples: u64,
     soles_touched: bool,
     duration_s: f64,
+    pub(crate) blew_up_at_s: Option<f64>,
+}
+
+/// The farthest the hip may be from the world origin before a state counts as a numerical
+/// blow-up (the robot walks metres, not kilometres), metres.
+const BLOW_UP_DISTANCE_M: f64 = 1000.0;
+
+impl SimState {
+    /// Whether this state is one the physics can have reached: every figure finite, the hip
+    /// within [`BLOW_UP_DISTANCE_M`] of the origin. A state that is not is a numerical blow-up.
+    pub fn is_physical(&self) -> bool {
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        finite(&self.hip_position_m)
+            && finite(&self.hip_orientation_xyzw)
+            && self.tilt_rad.is_finite()
+            && finite(&self.measured_rad)
+            && finite(&self.commanded_rad)
+            && finite(&self.torque_n_m)
+            && finite(&self.torque_ratio)
+            && self.floor_force_n.is_finite()
+            && finite(&self.centre_of_mass_m)
+            && self.centre_of_pressure_m.is_none_or(|p| finite(&p))
+            && self.hip_position_m.iter().all(|x| x.abs() < BLOW_UP_DISTANCE_M)
+    }
 }
 
 impl Judge {
@@ -253,11 +281,20 @@ impl Judge {
             cop_inside_samples: 0,
             soles_touched: false,
             duration_s: 0.0,
+            blew_up_at_s: None,
         }
     }
 
-    /// Takes one state (and the sole centres then, for the slip).
+    /// Takes one state (and the sole centres then, for the slip); a state that is not
+    /// physical ends the judging there, as a blow-up.
     pub(crate) fn observe(&mut self, s: &SimState, sole_centres: [[f64; 2]; 2]) {
+        if self.blew_up_at_s.is_some() {
+            return;
+        }
+        if !s.is_physical() {
+            self.blew_up_at_s = Some(s.time_s);
+            return;
+        }
         let hip = [s.hip_position_m[0], s.hip_position_m[1]];
         self.start_hip.get_or_insert(hip);
         self.last_hip = hip;
@@ -308,6 +345,7 @@ impl Judge {
                 self.cop_inside_samples as f64 / self.contact_samples as f64
             },
             soles_touched: self.soles_touched,
+            blew_up_at_s: self.blew_up_at_s,
             options: *options,
         }
     }

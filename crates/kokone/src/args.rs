@@ -321,8 +321,8 @@ pub struct TopicArgs {
 
 impl TopicArgs {
     /// The filter.
-    pub fn filter(&self) -> kokone_log::cut::TopicFilter {
-        kokone_log::cut::TopicFilter { include: self.topics.clone(), exclude: self.exclude.clone() }
+    pub fn filter(&self) -> kokone_log::filter::TopicFilter {
+        kokone_log::filter::TopicFilter { include: self.topics.clone(), exclude: self.exclude.clone() }
     }
 }
 

@@ -12,6 +12,9 @@ use kokone_ga::experiment::{self, Solve};
 use kokone_ga::{GaOptions, NoObserver, RouletteWeight, positions};
 use kokone_model::{Robot, Side};
 
+/// The most random workspace poses one experiment takes (each is a GA solve of seconds).
+const MAX_WORKSPACE_POSES: usize = 100_000;
+
 /// Solves the poses × `--runs` runs with each preset, without and then with its restarts, and
 /// prints the thesis' table (per position: mean, best, worst, standard deviation of the final
 /// fitness), the convergence rate, generations and wall time per solve; then the closed form on
@@ -85,7 +88,9 @@ pub fn bench_ga(robot: &Robot, args: &BenchGaArgs) -> anyhow::Result<ExitCode> {
     };
     let seed = tune(GaOptions::default()).seed;
     let positions = match args.workspace {
-        Some(0) => anyhow::bail!("--workspace must be at least 1 pose"),
+        Some(n) if !(1..=MAX_WORKSPACE_POSES).contains(&n) => {
+            anyhow::bail!("--workspace {n} must be between 1 and {MAX_WORKSPACE_POSES} poses")
+        }
         Some(n) => positions::workspace(robot, n, seed),
         None => positions::thesis_experiment(robot),
     };

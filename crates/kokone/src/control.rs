@@ -30,6 +30,12 @@ pub fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
     Ok(Arc::clone(STOP.get_or_init(|| flag)))
 }
 
+/// The GA's view of that flag (installs the handler): a solve stops when it is raised.
+pub fn ga_stop() -> anyhow::Result<kokone_ga::StopFlag> {
+    stop_flag()?;
+    Ok(STOP.get().map_or_else(kokone_ga::StopFlag::default, |flag| kokone_ga::StopFlag::new(flag)))
+}
+
 /// Waits until Ctrl-C or SIGTERM, or `limit` has passed.
 pub fn wait_for_stop(limit: Option<Duration>) -> anyhow::Result<()> {
     let stop = stop_flag()?;

@@ -8,7 +8,7 @@ use crate::io::{self, Output};
 
 /// Exports the recording `input` (the topics `topics` takes) into the prepared output `out`,
 /// and says so.
-pub fn rerun_file(input: &Path, out: Output, topics: &kokone_log::cut::TopicFilter) -> anyhow::Result<()> {
+pub fn rerun_file(input: &Path, out: Output, topics: &kokone_log::filter::TopicFilter) -> anyhow::Result<()> {
     let mut rec = io::read_recording(input)?;
     if !topics.is_everything() {
         topics.check(&rec.topics()).with_context(|| format!("cannot export {}", input.display()))?;

@@ -23,6 +23,18 @@ impl std::fmt::Display for StdoutClosed {
 
 impl std::error::Error for StdoutClosed {}
 
+/// A command stopped by Ctrl-C or SIGTERM before it did its work: said, exit 130.
+#[derive(Debug)]
+pub struct Interrupted(pub String);
+
+impl std::fmt::Display for Interrupted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Interrupted {}
+
 /// Prints `text` on stdout as it is. A closed pipe is [`StdoutClosed`]; a full disk an error.
 pub fn print(text: &str) -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();
@@ -79,6 +91,19 @@ pub const RECORDING_MAX_BYTES: u64 = 4 << 30;
 /// while it is read.
 pub fn read_input(path: &Path, name: &str, limit: u64) -> anyhow::Result<Vec<u8>> {
     let cannot = || format!("cannot read {name}");
+    let mut bytes = Vec::new();
+    open_input(path, name, limit)?.take(limit + 1).read_to_end(&mut bytes).with_context(cannot)?;
+    if bytes.len() as u64 > limit {
+        anyhow::bail!("{name} grew past {limit} bytes while it was read");
+    }
+    Ok(bytes)
+}
+
+/// Opens `path` (`name` in messages) for reading: a regular file (a pipe, a device or a folder
+/// is refused before it is opened: opening a named pipe waits for a writer) of at most `limit`
+/// bytes.
+pub fn open_input(path: &Path, name: &str, limit: u64) -> anyhow::Result<File> {
+    let cannot = || format!("cannot read {name}");
     let meta = std::fs::metadata(path).with_context(cannot)?;
     if !meta.is_file() {
         anyhow::bail!("{name} is not a regular file; pass a file");
@@ -89,12 +114,7 @@ pub fn read_input(path: &Path, name: &str, limit: u64) -> anyhow::Result<Vec<u8>
             meta.len()
         );
     }
-    let mut bytes = Vec::new();
-    File::open(path).with_context(cannot)?.take(limit + 1).read_to_end(&mut bytes).with_context(cannot)?;
-    if bytes.len() as u64 > limit {
-        anyhow::bail!("{name} grew past {limit} bytes while it was read");
-    }
-    Ok(bytes)
+    File::open(path).with_context(cannot)
 }
 
 /// Reads a JSON input as text (UTF-8, a leading byte-order mark dropped).

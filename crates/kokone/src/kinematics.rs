@@ -150,13 +150,21 @@ pub fn ik(robot: &Robot, args: &IkArgs) -> anyhow::Result<ExitCode> {
             (q, Some(solutions.as_slice().iter().map(|s| s.map(f64::to_degrees)).collect()), None)
         }
         SolverArg::Ga => {
-            let options = args.solver.ga_options(GaOptions::default());
+            let options =
+                GaOptions { stop: crate::control::ga_stop()?, ..args.solver.ga_options(GaOptions::default()) };
             options.validate()?;
             let total = u64::from(options.max_generations) * u64::from(options.max_restarts + 1);
             let mut progress = CliControl::new(total, "generations", args.solver.progress, false)?;
             let mut observer = |r: &GenerationReport| progress.generation_done(r);
             let result = kokone_ga::solve(leg, &hip_from_foot, 0, &options, &mut observer)?;
             drop(progress);
+            if result.interrupted {
+                io::error(&format!(
+                    "ik: interrupted (Ctrl-C or SIGTERM) after {} generations; best fitness {:.6}, nothing printed",
+                    result.generations, result.fitness
+                ));
+                return Ok(ExitCode::from(130));
+            }
             (result.joints_rad, None, Some(result))
         }
     };

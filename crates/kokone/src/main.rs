@@ -165,6 +165,10 @@ fn main() -> ExitCode {
         Ok(code) => code,
         // A closed stdout (`kokone … | head`) ends the command quietly.
         Err(e) if e.downcast_ref::<io::StdoutClosed>().is_some() => ExitCode::SUCCESS,
+        Err(e) if e.downcast_ref::<io::Interrupted>().is_some() => {
+            io::warn(&error_line(&e));
+            ExitCode::from(130)
+        }
         Err(e) => {
             io::error(&error_line(&e));
             ExitCode::from(error_code)
@@ -188,7 +192,37 @@ fn error_line(e: &anyhow::Error) -> String {
     line
 }
 
+/// The name of a command that reads no calibration, for the refusal of `--calibration` there.
+fn without_calibration(command: &Command) -> Option<&'static str> {
+    Some(match command {
+        Command::Walk(_) | Command::Run(_) | Command::Replay(_) | Command::Stand(_) | Command::Calibration => {
+            return None;
+        }
+        Command::Fk(_) => "fk",
+        Command::Ik(_) => "ik",
+        Command::Inspect(_) => "inspect",
+        Command::Check(_) => "check",
+        Command::Cut(_) => "cut",
+        Command::Serve(_) => "serve",
+        Command::Diff(_) => "diff",
+        Command::Recover(_) => "recover",
+        Command::Robot => "robot",
+        Command::Export(_) => "export",
+        Command::Plot { .. } => "plot",
+        Command::Urdf { .. } => "urdf",
+        Command::Emulator(_) => "emulator",
+        Command::Bench(_) => "bench",
+        Command::PreviewGains(_) => "preview-gains",
+    })
+}
+
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    if let (Some(file), Some(name)) = (&cli.calibration, without_calibration(&cli.command)) {
+        anyhow::bail!(
+            "--calibration {}: `kokone {name}` reads no calibration (a recording carries its own); leave the flag out",
+            file.display()
+        );
+    }
     let robot = kinematics::load_robot(cli.robot.as_deref())?;
     let files = || io::Files::reading(cli.robot.iter().chain(&cli.calibration).map(PathBuf::as_path));
     let calibration = || ssc32_cmd::load_calibration(cli.calibration.as_deref(), &robot);

@@ -78,9 +78,8 @@ pub struct CutArgs {
 
 pub fn cut(args: &CutArgs, files: Files) -> anyhow::Result<ExitCode> {
     let mut files = files.and_reading(&args.input);
+    let input = io::open_input(&args.input, &args.input.display().to_string(), u64::MAX)?;
     let out = files.output(&args.output, Written::AtTheEnd)?;
-    let input = std::fs::File::open(&args.input)
-        .with_context(|| format!("cannot open {}; check the path", args.input.display()))?;
     let file = std::io::BufWriter::new(out.create("slice")?);
     let end = args.end.unwrap_or(f64::INFINITY);
     let (written, report) =
@@ -122,7 +121,7 @@ pub struct ServeArgs {
 
 pub fn serve(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     let limit = match args.duration_s {
-        Some(s) if s.is_finite() && s >= 0.0 => Some(std::time::Duration::from_secs_f64(s)),
+        Some(s) if s.is_finite() && s >= 0.0 => std::time::Duration::try_from_secs_f64(s).ok(),
         Some(s) => anyhow::bail!("--duration-s {s} must be a non-negative number of seconds"),
         None => None,
     };

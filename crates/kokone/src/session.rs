@@ -93,7 +93,14 @@ pub fn start_live(robot: &Robot, live: &crate::args::LiveArgs) -> anyhow::Result
         if live.foxglove_wait_s > 0.0 {
             // Every channel but the URDF's: a viewer that subscribes to all it is offered.
             let all = (kokone_log::Topic::ALL.len() + kokone_log::Topic::LATE.len()) as u64;
-            if !server.wait_for_subscriber(all, std::time::Duration::from_secs_f64(live.foxglove_wait_s)) {
+            let wait = std::time::Duration::try_from_secs_f64(live.foxglove_wait_s).unwrap_or(std::time::Duration::MAX);
+            let stop = crate::control::stop_flag()?;
+            let stopped = || stop.load(std::sync::atomic::Ordering::SeqCst);
+            let subscribed = server.wait_for_subscriber(all, wait, &stopped);
+            if stopped() {
+                return Err(io::Interrupted("stopped (Ctrl-C or SIGTERM) while waiting for a Foxglove viewer; nothing was recorded or sent".into()).into());
+            }
+            if !subscribed {
                 io::info("Foxglove: no viewer subscribed to every channel in time; the session starts anyway");
             }
         }
@@ -155,7 +162,16 @@ pub fn end_live<W: std::io::Write + std::io::Seek, P: kokone_ssc32::Port>(
     if let Some(stream) = live.rerun {
         dropped(session, stream.dropped(), "rerun", kokone_rerun::LIVE_QUEUE_MESSAGES)?;
         let report = stream.finish();
-        io::info(&format!("rerun: {} messages streamed, {} dropped", report.logged, report.dropped));
+        if report.timed_out {
+            let line = format!(
+                "live stream: the rerun viewer did not take the stream within {} s; the session ended without it (the recording holds every message)",
+                kokone_rerun::LIVE_FINISH_TIMEOUT.as_secs()
+            );
+            session.log(LogLevel::Warning, &line)?;
+            io::warn(&line);
+        } else {
+            io::info(&format!("rerun: {} messages streamed, {} dropped", report.logged, report.dropped));
+        }
     }
     Ok(())
 }
@@ -243,7 +259,7 @@ pub fn session(
     let (_, transport) = session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
     out.commit()?;
     if let Some(rrd) = rrd {
-        crate::export::rerun_file(&out_path, rrd, &kokone_log::cut::TopicFilter::default())?;
+        crate::export::rerun_file(&out_path, rrd, &kokone_log::filter::TopicFilter::default())?;
     }
     let port = transport.as_ref().map(|t| t.port().as_ref());
     let code = ended(result, &out_path, |summary| {
