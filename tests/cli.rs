@@ -241,7 +241,7 @@ fn bench_ga_measures_random_workspace_poses() {
     }
     // The default converges on all six even with runs of 40 generations (stall, restart, polish).
     assert!(stdout.contains("| GA default | 6/6 |"), "{stdout}");
-    refused(&["bench", "ga", "--workspace", "0"], "--workspace must be at least 1 pose");
+    refused(&["bench", "ga", "--workspace", "0"], "--workspace 0 must be between 1 and 100000 poses");
 }
 
 #[test]

@@ -390,9 +390,10 @@ fn random_corruption_of_every_golden_recording_through_every_reader() {
         .filter(|n| n.ends_with(".mcap"))
         .collect();
     names.sort();
-    // 250 per golden: five readers each, 11 250 runs, some 15 minutes on the CI's two cores (500
-    // took 30); KOKONE_CORRUPTION_CASES sets another count.
-    let cases = std::env::var("KOKONE_CORRUPTION_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(250usize);
+    // CI's fixed, seeded sample: 30 cases per golden, five readers each (1 500 runs, some two
+    // minutes on two cores); the full run is `bash tools/corruption.sh` (500 per golden, the
+    // same seeds: these 30 are its first). KOKONE_CORRUPTION_CASES sets another count.
+    let cases = std::env::var("KOKONE_CORRUPTION_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(30usize);
     let started = Instant::now();
     let threads = std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(2, 4);
     std::thread::scope(|scope| {

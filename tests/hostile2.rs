@@ -108,7 +108,9 @@ fn silent_endpoint() -> (u16, std::thread::JoinHandle<()>) {
 /// /log's texts of a recording.
 fn log_lines(path: &Path) -> Vec<String> {
     let rec = kokone_log::read(&std::fs::read(path).unwrap()).unwrap();
-    rec.on(kokone_log::Topic::Log).map(|m| m.json().unwrap()["message"].as_str().unwrap_or_default().to_string()).collect()
+    rec.on(kokone_log::Topic::Log)
+        .map(|m| m.json().unwrap()["message"].as_str().unwrap_or_default().to_string())
+        .collect()
 }
 
 #[test]
@@ -165,19 +167,23 @@ fn a_spawned_viewer_that_exits_never_holds_a_session() {
 fn memory_does_not_grow_with_the_length_of_a_session() {
     let dir = scratch("h2-memory");
     let x = s(&dir.join("x.mcap"));
-    let replay = |loops: &str| {
-        let (out, kb) =
-            peak_rss_kb(&["replay", &golden("walk-analytic.mcap"), "--loop", loops, "--out", &x], Duration::from_secs(600));
+    let golden_walk = golden("walk-analytic.mcap");
+    let replay = |loops: &str, sim: bool| {
+        let mut args = vec!["replay", golden_walk.as_str(), "--loop", loops, "--out", &x];
+        if sim {
+            args.push("--sim");
+        }
+        let (out, kb) = peak_rss_kb(&args, Duration::from_secs(600));
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         kb
     };
-    let (ten, many) = (replay("10"), replay("300"));
-    assert!(many < 2 * ten, "replay --loop 300 peaked at {many} kB, --loop 10 at {ten} kB");
+    let (ten, many) = (replay("10", false), replay("1000", false));
+    assert!(many < 2 * ten, "replay --loop 1000 peaked at {many} kB, --loop 10 at {ten} kB");
+    let (two, twelve) = (replay("2", true), replay("12", true));
+    assert!(twelve < 2 * two, "replay --sim --loop 12 peaked at {twelve} kB, --loop 2 at {two} kB");
     let walk = |cycles: &str| {
-        let (out, kb) = peak_rss_kb(
-            &["walk", "--solver", "analytic", "--cycles", cycles, "--out", &x],
-            Duration::from_secs(600),
-        );
+        let (out, kb) =
+            peak_rss_kb(&["walk", "--solver", "analytic", "--cycles", cycles, "--out", &x], Duration::from_secs(600));
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         kb
     };
@@ -223,7 +229,10 @@ fn numbers_at_the_ends_of_the_doubles_end_in_bounded_time() {
         let out = bounded(&["preview-gains", flag, value], Duration::from_secs(30));
         ends(&out, 1, "weight");
     }
-    let out = bounded(&["ik", "--leg", "right", "--solver", "ga", "--max-restarts", "4294967295", "--foot-in-hip", "0,-0.0225,-0.21"], Duration::from_secs(30));
+    let out = bounded(
+        &["ik", "--leg", "right", "--solver", "ga", "--max-restarts", "4294967295", "--foot-in-hip", "0,-0.0225,-0.21"],
+        Duration::from_secs(30),
+    );
     ends(&out, 1, "max_restarts");
     for n in ["100000000", "18446744073709551615"] {
         let out = bounded(&["bench", "ga", "--workspace", n], Duration::from_secs(30));
@@ -244,22 +253,22 @@ fn durations_past_any_clock_do_not_panic_and_sigterm_is_said() {
     }
     // Waiting for a Foxglove viewer "forever": SIGTERM is said and exits 130.
     let x = s(&dir.join("x.mcap"));
-    let child =
-        spawn(&["walk", "--solver", "analytic", "--foxglove", "127.0.0.1:0", "--foxglove-wait-s", "1e308", "--out", &x]);
+    let child = spawn(&[
+        "walk",
+        "--solver",
+        "analytic",
+        "--foxglove",
+        "127.0.0.1:0",
+        "--foxglove-wait-s",
+        "1e308",
+        "--out",
+        &x,
+    ]);
     let out = terminate(child, Duration::from_millis(800), Duration::from_secs(20), "walk waiting for a viewer");
     ends(&out, 130, "while waiting for a Foxglove viewer");
     // A GA solve that would take minutes stops on SIGTERM, said.
-    let child = spawn(&[
-        "ik",
-        "--leg",
-        "right",
-        "--solver",
-        "ga",
-        "--population",
-        "100000",
-        "--foot-in-hip",
-        "0.5,0,0",
-    ]);
+    let child =
+        spawn(&["ik", "--leg", "right", "--solver", "ga", "--population", "100000", "--foot-in-hip", "0.5,0,0"]);
     let out = terminate(child, Duration::from_millis(1500), Duration::from_secs(20), "ik --solver ga");
     ends(&out, 130, "interrupted");
     std::fs::remove_dir_all(&dir).ok();
@@ -288,7 +297,7 @@ fn cut_refuses_what_is_not_a_recording_file() {
         assert!(!String::from_utf8_lossy(&out.stderr).contains("I/O error from writing"));
     }
     let left: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
-    assert_eq!(left.len(), 4, "no slice and no .partial left: {left:?}");
+    assert_eq!(left.len(), 3, "no slice and no .partial left: {left:?}");
     // --calibration is refused where no calibration is read.
     for args in [
         vec!["--calibration", "/dev/zero", "inspect", "x.mcap"],
@@ -366,7 +375,8 @@ fn check_memory_is_bounded_by_the_chunks_not_the_records() {
     let schema = w.add_schema("their.Type", "jsonschema", br#"{"type":"object"}"#).unwrap();
     let channel = w.add_channel(schema, "/theirs", "json", &std::collections::BTreeMap::new()).unwrap();
     for i in 0..2_000_000u64 {
-        let header = mcap::records::MessageHeader { channel_id: channel, sequence: i as u32, log_time: i, publish_time: i };
+        let header =
+            mcap::records::MessageHeader { channel_id: channel, sequence: i as u32, log_time: i, publish_time: i };
         w.write_to_known_channel(&header, b"{}").unwrap();
     }
     w.finish().unwrap();

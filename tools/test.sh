@@ -15,7 +15,7 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/kokone-target}"
 cargo test --release --workspace --locked
 
-python3 -c 'import mcap, yourdfpy, mujoco, scipy, jsonschema' 2>/dev/null || python3 -m pip install --quiet --disable-pip-version-check 'mcap==1.6.0' 'yourdfpy==0.0.60' 'mujoco==3.3.0' 'scipy==1.17.1' 'jsonschema==4.26.0'
+python3 -c 'import mcap, yourdfpy, mujoco, scipy, jsonschema, lz4, zstandard' 2>/dev/null || python3 -m pip install --quiet --disable-pip-version-check 'mcap==1.6.0' 'yourdfpy==0.0.60' 'mujoco==3.3.0' 'scipy==1.17.1' 'jsonschema==4.26.0' 'lz4==4.4.5' 'zstandard==0.26.0'
 # Debian packages: rsvg-convert renders the SVGs, tmux gives the keyboard check a terminal,
 # Chromium renders the rerun web viewer, Xvfb and Mesa's software Vulkan give the native
 # rerun viewer (--rerun-spawn) a display. need_deb COMMAND-OR-/PATH PACKAGE.
@@ -41,6 +41,14 @@ scratch=$(mktemp -d)
 trap 'rm -rf "$scratch"' EXIT
 "$kokone" walk --out "$scratch/walk.mcap" > "$scratch/walk.txt"
 python3 tools/check_mcap.py "$scratch/walk.mcap" --poses 25 --ga
+# Another writer's valid files are valid: the Python `mcap` writer's, with lz4, zstd and no
+# compression, pass `kokone check` and `inspect` finds no damage.
+python3 tools/foreign_mcap.py "$scratch/foreign"
+for f in "$scratch"/foreign/*.mcap; do
+  "$kokone" check "$f" > /dev/null
+  "$kokone" inspect --json "$f" | python3 -c 'import json, sys; v = json.load(sys.stdin); assert v["complete"] and not v["damage"], v'
+done
+echo "foreign MCAP: $(ls "$scratch"/foreign/*.mcap | wc -l) files of the Python mcap writer pass kokone check"
 bash tools/check_foxglove.sh "$scratch/walk.mcap"
 python3 tools/check_urdf.py "$kokone"
 bash tools/check_rrd.sh "$kokone" "$scratch/walk.mcap"

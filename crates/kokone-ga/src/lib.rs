@@ -293,12 +293,7 @@ impl GaOptions {
         check("sigma_divisor", self.sigma_divisor, self.sigma_divisor > 0.0, "positive")?;
         check("target_fitness", self.target_fitness, self.target_fitness >= 0.0, "non-negative")?;
         check("max_generations", self.max_generations as f64, self.max_generations >= 1, "at least 1")?;
-        check(
-            "max_restarts",
-            f64::from(self.max_restarts),
-            self.max_restarts <= MAX_RESTARTS,
-            "at most 100000",
-        )?;
+        check("max_restarts", f64::from(self.max_restarts), self.max_restarts <= MAX_RESTARTS, "at most 100000")?;
         check("stall_ratio", self.stall_ratio, self.stall_ratio > 0.0 && self.stall_ratio <= 1.0, "in (0, 1]")?;
         check("warm_sigma_rad", self.warm_sigma_rad, self.warm_sigma_rad >= 0.0, "non-negative")?;
         Ok(())
@@ -432,11 +427,15 @@ fn parallel_runs(problem: &Problem<'_>, runs: std::ops::Range<u32>, threads: usi
             scope.spawn(|| {
                 loop {
                     let restart = next.fetch_add(1, Ordering::Relaxed);
-                    if restart >= runs.end || restart > first_converged.load(Ordering::Acquire) || problem.options.stop.raised() {
+                    if restart >= runs.end
+                        || restart > first_converged.load(Ordering::Acquire)
+                        || problem.options.stop.raised()
+                    {
                         return;
                     }
                     let mut reports = Vec::new();
-                    let cancelled = || first_converged.load(Ordering::Relaxed) < restart || problem.options.stop.raised();
+                    let cancelled =
+                        || first_converged.load(Ordering::Relaxed) < restart || problem.options.stop.raised();
                     let outcome = problem.run(restart, &cancelled, &mut |r: &GenerationReport| reports.push(*r));
                     if outcome.fitness <= problem.options.target_fitness {
                         first_converged.fetch_min(restart, Ordering::AcqRel);

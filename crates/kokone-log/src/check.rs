@@ -67,10 +67,7 @@ impl CheckReport {
             out += &format!("{file}: … and {} more\n", self.findings.len() - limit);
         }
         let deep = if self.too_deep_to_validate > 0 {
-            format!(
-                "; {} nested more than {SERDE_DEPTH} deep: JSON, not validated",
-                self.too_deep_to_validate
-            )
+            format!("; {} nested more than {SERDE_DEPTH} deep: JSON, not validated", self.too_deep_to_validate)
         } else {
             String::new()
         };
@@ -344,10 +341,11 @@ impl Checker<'_> {
                         format!("schema {:?} has id 0, which MCAP reserves for \"no schema\"", header.name),
                     );
                 }
-                if header.encoding == "jsonschema" && !self.schemas.contains_key(&header.id) {
-                    if let Some(problem) = jsonschema_problem(&data) {
-                        self.find(Some(at), format!("schema {} ({:?}): {problem}", header.id, header.name));
-                    }
+                if header.encoding == "jsonschema"
+                    && !self.schemas.contains_key(&header.id)
+                    && let Some(problem) = jsonschema_problem(&data)
+                {
+                    self.find(Some(at), format!("schema {} ({:?}): {problem}", header.id, header.name));
                 }
                 let schema = (header.name.clone(), header.encoding.clone(), data.into_owned());
                 match self.schemas.get(&header.id) {
@@ -434,7 +432,10 @@ impl Checker<'_> {
             if *schema_id == 0 {
                 self.find(
                     Some(at),
-                    format!("channel {id} ({topic}) has no schema; Kokone writes {} (jsonschema)", kokone.schema_name()),
+                    format!(
+                        "channel {id} ({topic}) has no schema; Kokone writes {} (jsonschema)",
+                        kokone.schema_name()
+                    ),
                 );
             }
             return;

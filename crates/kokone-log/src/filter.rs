@@ -40,4 +40,3 @@ impl TopicFilter {
         self.include.is_empty() && self.exclude.is_empty()
     }
 }
-

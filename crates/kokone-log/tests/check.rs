@@ -106,8 +106,11 @@ fn an_out_of_order_message_and_a_message_its_schema_refuses_are_found() {
     assert_eq!(report.findings.len(), 2, "{}", report.text("made", 20));
 }
 
-/// A file of `channels` (topic, schema: (id-or-0, name, encoding, data)) each with one message.
-fn crafted(channels: &[(&str, Option<(&str, &str, &[u8])>, &[u8])]) -> Vec<u8> {
+/// A schema: name, encoding, data.
+type Schema<'a> = (&'a str, &'a str, &'a [u8]);
+
+/// A file of `channels` (topic, schema or none, one message) each with one message.
+fn crafted(channels: &[(&str, Option<Schema<'_>>, &[u8])]) -> Vec<u8> {
     let mut w = mcap::WriteOptions::new().compression(None).create(Cursor::new(Vec::new())).unwrap();
     for (i, (topic, schema, message)) in channels.iter().enumerate() {
         let schema_id = match schema {
@@ -115,7 +118,12 @@ fn crafted(channels: &[(&str, Option<(&str, &str, &[u8])>, &[u8])]) -> Vec<u8> {
             None => 0,
         };
         let channel = w.add_channel(schema_id, topic, "json", &BTreeMap::new()).unwrap();
-        let header = mcap::records::MessageHeader { channel_id: channel, sequence: 0, log_time: i as u64, publish_time: i as u64 };
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: 0,
+            log_time: i as u64,
+            publish_time: i as u64,
+        };
         w.write_to_known_channel(&header, message).unwrap();
     }
     w.finish().unwrap();
@@ -180,7 +188,8 @@ fn a_file_of_unchunked_messages_is_checked() {
     let schema = w.add_schema("their.Type", "jsonschema", br#"{"type":"object"}"#).unwrap();
     let channel = w.add_channel(schema, "/theirs", "json", &BTreeMap::new()).unwrap();
     for i in 0..200_000u64 {
-        let header = mcap::records::MessageHeader { channel_id: channel, sequence: i as u32, log_time: i, publish_time: i };
+        let header =
+            mcap::records::MessageHeader { channel_id: channel, sequence: i as u32, log_time: i, publish_time: i };
         w.write_to_known_channel(&header, b"{}").unwrap();
     }
     w.finish().unwrap();

@@ -24,6 +24,7 @@ use std::time::Duration;
 mod params;
 mod present;
 pub mod replay;
+pub mod replaying;
 mod session;
 
 pub use params::{PlanParams, PlanSource, SolverName};
@@ -259,6 +260,13 @@ pub enum PipelineError {
         /// What is wrong.
         problem: String,
     },
+    /// The caller's side of a replay ([`replaying::ReplayHost`]) failed; the caller has its
+    /// own error.
+    #[error("{what}")]
+    Host {
+        /// What failed.
+        what: String,
+    },
     /// A recorded stage cannot be taken up again.
     #[error("{problem}")]
     Replan {
@@ -302,15 +310,38 @@ pub struct Summary {
     pub send_jitter: Option<replay::Jitter>,
     /// Streamed frames sent more than [`LATE_S`] after their due time.
     pub late_frames: u32,
+    /// The plan's poses on one foot.
+    pub single_support_poses: u32,
+    /// The worst clearance between the plan's keyframes (plans of more than one pose).
+    pub clearance: Option<kokone_gait::Clearance>,
+    /// The one-foot pose that needs the stiffest servos, if the plan has one.
+    pub stance_limit: Option<kokone_gait::StanceLimit>,
+    /// The description's servo's full-torque error, to compare with it.
+    pub servo_full_torque_error_rad: Option<f64>,
 }
 
 impl Summary {
-    /// The summary as lines of text: poses, stability, IK, SSC-32 traffic.
-    pub fn text(&self, plan: &[PlannedPose]) -> String {
-        let singles = plan.iter().filter(|p| p.support.single().is_some()).count();
+    /// The plan's facts of the summary: its one-foot poses, the clearance between its
+    /// keyframes, the servo stiffness it needs (pure functions of the robot and the plan).
+    pub fn of_plan(robot: &kokone_model::Robot, plan: &[PlannedPose]) -> Summary {
+        Summary {
+            single_support_poses: u32::try_from(plan.iter().filter(|p| p.support.single().is_some()).count())
+                .unwrap_or(u32::MAX),
+            clearance: (plan.len() > 1).then(|| kokone_gait::clearance(robot, plan)),
+            stance_limit: kokone_gait::stance_limit(robot, plan),
+            servo_full_torque_error_rad: robot.description().servo_model.full_torque_error_rad,
+            min_margin_m: f64::INFINITY,
+            ..Summary::default()
+        }
+    }
+
+    /// The summary as lines of text: poses, stability, IK, SSC-32 traffic, the clearance
+    /// between keyframes and the stiffness a one-foot pose needs.
+    pub fn text(&self) -> String {
         let mut text = format!(
-            "poses: {} ({singles} in single support), {:.1} s\nstability margin: min {:.1} mm\n",
+            "poses: {} ({} in single support), {:.1} s\nstability margin: min {:.1} mm\n",
             self.poses_done,
+            self.single_support_poses,
             self.duration_s,
             self.min_margin_m * 1000.0
         );
@@ -329,6 +360,28 @@ impl Summary {
             &format!("SSC-32: {} frames, {} bytes sent, {} received\n", self.frames_sent, self.tx_bytes, self.rx_bytes);
         if let Some(jitter) = &self.send_jitter {
             text += &format!("streamed: {jitter}; {} late (> {:.0} ms)\n", self.late_frames, LATE_S * 1e3);
+        }
+        if let Some(c) = &self.clearance {
+            text += &format!(
+                "between keyframes: soles at least {:.1} mm apart (move to pose {}); lowest moving sole {:.1} mm {} the floor\n",
+                c.min_gap_m * 1000.0,
+                c.min_gap_pose,
+                c.min_swing_height_m.abs() * 1000.0,
+                if c.min_swing_height_m >= -1e-9 { "above" } else { "below" }
+            );
+        }
+        if let Some(l) = &self.stance_limit
+            && let Some(critical) = l.critical_full_torque_error_rad
+        {
+            let have = self
+                .servo_full_torque_error_rad
+                .map_or(String::new(), |e| format!("; the servo gives it at {:.2}°", e.to_degrees()));
+            text += &format!(
+                "on one foot: the servos must give full torque within {:.2}° of error (pose {}: {:.2} N·m/rad){have}\n",
+                critical.to_degrees(),
+                l.pose,
+                l.critical_stiffness_n_m_per_rad
+            );
         }
         text
     }

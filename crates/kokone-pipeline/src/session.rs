@@ -177,6 +177,11 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         given: Option<&[GivenIk]>,
         control: &mut dyn Control,
     ) -> Result<Summary, PipelineError> {
+        let facts = Summary::of_plan(self.robot, plan);
+        self.summary.single_support_poses = facts.single_support_poses;
+        self.summary.clearance = facts.clearance;
+        self.summary.stance_limit = facts.stance_limit;
+        self.summary.servo_full_torque_error_rad = facts.servo_full_torque_error_rad;
         if self.config.stream {
             self.check_serial_budget(plan)?;
         }

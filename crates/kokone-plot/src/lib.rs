@@ -311,7 +311,7 @@ fn joints(targets: &[PlanTarget], solutions: &[IkSolution]) -> Result<String, Pl
             .x_label_area_size(40)
             .y_label_area_size(50)
             // Head room for the legend above the curves.
-            .build_cartesian_2d(0.0..t_end, (lo - 5.0)..(hi + 0.55 * (hi - lo)))
+            .build_cartesian_2d(drawable(0.0..t_end), drawable((lo - 5.0)..(hi + 0.55 * (hi - lo))))
             .map_err(draw_error(P))?;
         chart.configure_mesh().x_desc("time (s)").y_desc("angle (°)").draw().map_err(draw_error(P))?;
         for (k, (name, points)) in series.iter().enumerate() {

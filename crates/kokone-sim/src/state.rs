@@ -360,6 +360,9 @@ pub fn hold(sim: &mut Sim, duration_s: f64) -> Verdict {
         if n % 10 == 9 {
             let s = sim.state();
             judge.observe(&s, [sim.sole_centre_m(Side::Right), sim.sole_centre_m(Side::Left)]);
+            if judge.blew_up_at_s.is_some() {
+                break;
+            }
         }
     }
     judge.verdict(&sim.options, None)

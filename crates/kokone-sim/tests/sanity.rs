@@ -131,3 +131,30 @@ fn mounted_arms_and_head_move_the_robot_as_one_multibody_does() {
         assert!(joint_gap_rad < 0.02, "{joint}: joints differ by {joint_gap_rad} rad");
     }
 }
+
+/// The hostile run's servo (20 N·m at 0.0001 rad of error) is refused with the built-in rotor
+/// inertia; with none, nothing bounds it up front, and the run is judged a numerical blow-up,
+/// not a fall, with no state after it.
+#[test]
+fn a_servo_the_step_cannot_integrate_is_refused_or_its_blow_up_said() {
+    let robot = Robot::kokone();
+    let stiff = kokone_sim::ServoModel {
+        stall_torque_n_m: 20.0,
+        no_load_speed_rad_s: 100.0,
+        full_torque_error_rad: 1e-4,
+        deadband_rad: 0.0,
+        ..SimOptions::default().servo
+    };
+    let options = SimOptions { servo: stiff, friction: 3.0, mass_scale: 0.2, ..SimOptions::default() };
+    let refused = Sim::new(&robot, options).unwrap_err();
+    assert!(refused.to_string().contains("too stiff for the physics step"), "{refused}");
+    // The built-in servo is well inside the bound.
+    assert!(SimOptions::default().check_step_stability().is_ok());
+    let bare = SimOptions { servo: kokone_sim::ServoModel { rotor_inertia_kg_m2: 0.0, ..stiff }, ..options };
+    let mut sim = Sim::new(&robot, bare).unwrap();
+    let v = hold(&mut sim, 2.0);
+    let at = v.blew_up_at_s.expect("a blow-up is found");
+    assert!(at < 2.0, "{v:?}");
+    assert!(!v.fell, "a blow-up is not a fall: {v:?}");
+    assert!(v.max_tilt_rad.is_finite() && v.hip_travel_m.iter().all(|x| x.is_finite()), "{v:?}");
+}

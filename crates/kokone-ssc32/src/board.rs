@@ -67,12 +67,33 @@ impl Channel {
     }
 }
 
+/// The memory a board's history of received bytes may take ([`Board::received`]: the bytes
+/// and some 64 bytes a write); after it only the totals grow, so a session of any length
+/// runs in bounded memory.
+pub const HISTORY_BYTES: usize = 1 << 20;
+
+/// The most malformed lines a board keeps ([`Board::errors`]); the rest are counted.
+pub const HISTORY_ERRORS: usize = 1000;
+
+/// Everything a board received, counted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReceivedTotals {
+    /// Bytes received.
+    pub bytes: u64,
+    /// Writes that brought them.
+    pub writes: u64,
+    /// Malformed lines ignored.
+    pub malformed_lines: u64,
+}
+
 /// The virtual board.
 #[derive(Debug, Clone)]
 pub struct Board {
     channels: [Channel; CHANNELS as usize],
     parser: Parser,
     received: Vec<Received>,
+    received_kept_bytes: usize,
+    received_total: ReceivedTotals,
     errors: Vec<Ssc32Error>,
     digital: [bool; 4],
     latched_low: [bool; 4],
@@ -98,6 +119,8 @@ impl Board {
             channels: [Channel::default(); CHANNELS as usize],
             parser: Parser::new(),
             received: Vec::new(),
+            received_kept_bytes: 0,
+            received_total: ReceivedTotals::default(),
             errors: Vec::new(),
             digital: [true; 4],
             latched_low: [false; 4],
@@ -108,7 +131,14 @@ impl Board {
     /// Receives bytes at time `now`; returns the board's answers.
     pub fn receive(&mut self, bytes: &[u8], now: Duration) -> Vec<u8> {
         if !bytes.is_empty() {
-            self.received.push(Received { time: now, bytes: bytes.to_vec() });
+            self.received_total.bytes += bytes.len() as u64;
+            self.received_total.writes += 1;
+            // Each kept write costs its bytes and some 64 of bookkeeping (time, vector, heap).
+            let cost = bytes.len() + 64;
+            if self.received_kept_bytes + cost <= HISTORY_BYTES {
+                self.received_kept_bytes += cost;
+                self.received.push(Received { time: now, bytes: bytes.to_vec() });
+            }
         }
         let mut out = Vec::new();
         for &b in bytes {
@@ -118,7 +148,12 @@ impl Board {
                         self.execute(&command, now, &mut out);
                     }
                 }
-                Some(Event::Error(e)) => self.errors.push(e),
+                Some(Event::Error(e)) => {
+                    self.received_total.malformed_lines += 1;
+                    if self.errors.len() < HISTORY_ERRORS {
+                        self.errors.push(e);
+                    }
+                }
                 Some(Event::Cancelled) | None => {}
             }
         }
@@ -260,17 +295,22 @@ impl Board {
         }
     }
 
-    /// Everything received, with times.
+    /// What was received, with times: the first [`HISTORY_BYTES`] bytes.
     pub fn received(&self) -> &[Received] {
         &self.received
     }
 
-    /// All received bytes, concatenated.
+    /// Everything received, counted.
+    pub fn received_totals(&self) -> ReceivedTotals {
+        self.received_total
+    }
+
+    /// The received bytes kept ([`Board::received`]), concatenated.
     pub fn received_bytes(&self) -> Vec<u8> {
         self.received.iter().flat_map(|r| r.bytes.iter().copied()).collect()
     }
 
-    /// Malformed lines the board ignored.
+    /// Malformed lines the board ignored: the first [`HISTORY_ERRORS`].
     pub fn errors(&self) -> &[Ssc32Error] {
         &self.errors
     }

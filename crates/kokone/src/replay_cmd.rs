@@ -1,23 +1,26 @@
 //! `kokone replay`: re-send a recording's frames, or re-run its stages from a recorded one.
 
 use std::collections::BTreeMap;
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use kokone_log::Recording;
-use kokone_log::messages::Ssc32Command;
+use kokone_log::foxglove::LogLevel;
 use kokone_model::Robot;
-use kokone_pipeline::replay::{self, ReplayOptions, Schedule, Scheduled, SolverChoice, Stage};
-use kokone_pipeline::{Header, PlanParams, Session, SessionConfig};
-use kokone_ssc32::{Calibration, PortSpec};
+use kokone_pipeline::replay::{ReplayOptions, SolverChoice, Stage};
+use kokone_pipeline::replaying::{
+    Opened, Opening, Ran, ReplayHost, ReplayMode, ReplayReport, ReplayRequest, RerunRules,
+};
+use kokone_pipeline::{Control, PipelineError};
+use kokone_ssc32::{Calibration, Port, PortSpec};
 
-use crate::args::{LiveArgs, OutArgs, PortArgs, SendArgs, SolverArg, SolverArgs};
+use crate::args::{LiveArgs, OutArgs, PortArgs, PortChoice, SendArgs, SolverArg, SolverArgs};
 use crate::control::CliControl;
-use crate::io::{self, Files, Written};
+use crate::io::{self, Files, Output, Written};
 use crate::recording_file;
-use crate::session::{self, Origin, Setup};
+use crate::session;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum StageArg {
@@ -97,19 +100,56 @@ pub fn replay(robot: &Robot, calibration: &Calibration, args: &ReplayArgs, files
             "--solver, --seed, --population, --max-generations, --max-restarts, --send-unconverged and --stretch-time apply to re-runs: add --from plan|ik|encode"
         );
     }
+    if args.start_paused && !std::io::IsTerminal::is_terminal(&std::io::stdin()) {
+        anyhow::bail!("--start-paused needs a terminal on stdin (its keys resume the replay); nothing was sent");
+    }
     let files = files.and_reading(&args.file);
     // Reading warns of damage before anything is sent.
     let rec = io::read_recording(&args.file)?;
-    if !args.force {
-        replay::check_setup(&rec, robot, calibration)
-            .with_context(|| format!("{} is not replayed", args.file.display()))?;
-    }
-    let damaged = rec.problem();
-    let code = match args.from {
-        Some(stage) => rerun_stages(robot, calibration, &rec, stage, args, files)?,
-        None => resend(robot, calibration, &rec, args, files)?,
+    let mode = match args.from {
+        None => {
+            ReplayMode::Resend(ReplayOptions { rate: args.rate, loops: args.loops, start_s: args.start, end_s: end })
+        }
+        Some(stage) => ReplayMode::Rerun {
+            stage: match stage {
+                StageArg::Plan => Stage::Plan,
+                StageArg::Ik => Stage::Ik,
+                StageArg::Encode => Stage::Encode,
+            },
+            choice: SolverChoice {
+                analytic: args.solver.solver.map(|s| s == SolverArg::Analytic),
+                seed: args.solver.seed,
+                population: args.solver.population,
+                max_generations: args.solver.max_generations,
+                max_restarts: args.solver.max_restarts,
+                faithful: args.solver.faithful,
+            },
+        },
     };
-    if let Some(problem) = damaged {
+    let request = ReplayRequest {
+        robot,
+        calibration,
+        recording: &rec,
+        mode,
+        force: args.force,
+        dry_run: args.dry_run,
+        rules: RerunRules {
+            send_unconverged: args.send.send_unconverged,
+            stretch_time: args.send.stretch_time,
+            no_droop_compensation: args.send.no_droop_compensation,
+            ease_steps: args.send.ease_steps,
+        },
+    };
+    let mut host = Host { robot, calibration, args, files, output: None, live: None, error: None, dry: None };
+    let report = kokone_pipeline::replaying::replay(&request, &mut host);
+    let report = match (report, host.error.take()) {
+        (Err(_), Some(e)) => return Err(e),
+        (Err(e), None) => return Err(anyhow::Error::new(e).context(format!("{} is not replayed", args.file.display()))),
+        (Ok(r), _) => r,
+    };
+    let damage = report.damage.clone();
+    let code = host.report(report)?;
+    if let Some(problem) = &damage {
         anyhow::bail!(
             "{} is truncated or damaged ({problem}): replay stopped at its last complete message; `kokone recover` makes a clean copy",
             args.file.display()
@@ -118,131 +158,158 @@ pub fn replay(robot: &Robot, calibration: &Calibration, args: &ReplayArgs, files
     Ok(code)
 }
 
-fn frame_line(s: &Scheduled<'_>) -> String {
-    format!("{:10.4} s  loop {}  pose {:3}  {}", s.due_s, s.pass, s.frame.pose_index, s.frame.command.ascii.trim_end())
-}
-
-fn resend(
-    robot: &Robot,
-    calibration: &Calibration,
-    rec: &Recording,
-    args: &ReplayArgs,
-    mut files: Files,
-) -> anyhow::Result<ExitCode> {
-    let frames = replay::frames(rec)?;
-    let options = ReplayOptions {
-        rate: args.rate,
-        loops: args.loops,
-        start_s: args.start,
-        end_s: args.end.unwrap_or(f64::INFINITY),
-    };
-    let schedule = Schedule::new(&frames, &options);
-    if schedule.is_empty() {
-        anyhow::bail!("no frame of {} lies between --start {} and --end", args.file.display(), args.start);
-    }
-    schedule.check(calibration).with_context(|| format!("{} is not replayed", args.file.display()))?;
-    if args.start_paused && !std::io::IsTerminal::is_terminal(&std::io::stdin()) {
-        anyhow::bail!("--start-paused needs a terminal on stdin (its keys resume the replay); nothing was sent");
-    }
-    if args.dry_run {
-        io::print_lines(schedule.iter().map(|s| frame_line(&s)))?;
-        io::print(&format!("dry run: {} frames would be sent; nothing was sent\n", schedule.len()))?;
-        return Ok(ExitCode::SUCCESS);
-    }
-    let choice = args
-        .port
-        .choice(PortSpec::Emulator)?
-        .context("--no-port sends nothing and replay has nothing else to do: use --dry-run to see the frames")?;
-    let out_path = args.out.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, "replay"));
-    let out = files.output(&out_path, Written::AsItRuns)?;
-    let transport = choice.open(robot, calibration)?;
-    let base = recording_file::base_time_ns(Some(transport.port().as_ref()));
-    let metadata =
-        recording_file::metadata(BTreeMap::from([("replay_of".to_string(), args.file.display().to_string())]));
-    let live = session::start_live(robot, &args.live)?;
-    let config = SessionConfig { base_time_ns: base, live: live.tap(), ..SessionConfig::default() };
-    let file = std::io::BufWriter::new(out.create("recording")?);
-    let mut session = Session::start(robot, calibration, config, Header::Replay(rec), file, &metadata, Some(transport))
-        .with_context(|| format!("cannot write {}", out_path.display()))?;
-    let mut control = CliControl::with_keys(schedule.len(), "frames", args.solver.progress, true, args.start_paused)?;
-    let result = session.replay(&schedule, &mut control);
-    drop(control);
-    session::end_live(&mut session, live)?;
-    let (_, transport) = session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;
-    out.commit()?;
-    let file = args.file.display();
-    let port = transport.as_ref().map(|t| t.port().as_ref());
-    let code = session::ended(result, &out_path, |j| {
-        io::print(&format!("replayed {} frames of {file} into {}\n{j}\n", j.frames, out_path.display()))?;
-        if let Some(report) = port.and_then(|p| p.report()) {
-            io::print(&format!("{report}\n"))?;
-        }
-        Ok(())
-    })?;
-    Ok(session::sim_outcome(port, &out_path).unwrap_or(code))
-}
-
-/// `--from plan|ik|encode`: the stages from the chosen one, with today's code and options.
-fn rerun_stages(
-    robot: &Robot,
-    calibration: &Calibration,
-    rec: &Recording,
-    stage: StageArg,
-    args: &ReplayArgs,
+/// The binary's side of a replay: files, port, keys, viewers and stdout.
+struct Host<'a> {
+    robot: &'a Robot,
+    calibration: &'a Calibration,
+    args: &'a ReplayArgs,
     files: Files,
-) -> anyhow::Result<ExitCode> {
-    let stage = match stage {
-        StageArg::Plan => Stage::Plan,
-        StageArg::Ik => Stage::Ik,
-        StageArg::Encode => Stage::Encode,
-    };
-    let choice = SolverChoice {
-        analytic: args.solver.solver.map(|s| s == SolverArg::Analytic),
-        seed: args.solver.seed,
-        population: args.solver.population,
-        max_generations: args.solver.max_generations,
-        max_restarts: args.solver.max_restarts,
-        faithful: args.solver.faithful,
-    };
-    let rerun = replay::rerun_from(robot, rec, stage, choice)
-        .with_context(|| format!("{} cannot be re-run", args.file.display()))?;
-    let setup = Setup {
-        solver: rerun.solver,
-        rrd: None,
-        seed: rerun.seed,
-        send: args.send.clone(),
-        out: Some(args.out.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, "rerun"))),
-        port: if args.dry_run { None } else { args.port.choice(PortSpec::Emulator)? },
-        progress: args.solver.progress,
-        given: rerun.given.as_deref(),
-        dynamic: rerun.dynamic.as_ref(),
-        live: args.live.clone(),
-    };
-    if args.dry_run {
-        return dry_rerun(robot, calibration, &rerun.plan, &rerun.params, &setup);
-    }
-    session::session(robot, calibration, &rerun.plan, Origin::Recorded(Box::new(rerun.params.clone())), &setup, files)
+    output: Option<Output>,
+    live: Option<session::Live>,
+    /// The binary's own error, kept with its causes (the pipeline gets its text).
+    error: Option<anyhow::Error>,
+    /// A dry run's stdout.
+    dry: Option<std::io::BufWriter<std::io::Stdout>>,
 }
 
-/// A dry re-run: the stages run into memory, with no port; their frames are printed.
-fn dry_rerun(
-    robot: &Robot,
-    calibration: &Calibration,
-    plan: &[kokone_gait::PlannedPose],
-    params: &PlanParams,
-    setup: &Setup<'_>,
-) -> anyhow::Result<ExitCode> {
-    let kokone_pipeline::DryRun { frames, result } = kokone_pipeline::dry_run(
-        robot,
-        calibration,
-        SessionConfig { ease_steps: setup.ease_steps(Some(params.ease_steps)), ..setup.config(0) },
-        params,
-        plan,
-        setup.given,
-    )?;
-    let line = |(t, c): &(f64, Ssc32Command)| format!("{t:10.4} s  pose {:3}  {}", c.pose_index, c.ascii.trim_end());
-    io::print_lines(frames.iter().map(line))?;
-    result.context("the re-run stopped; nothing was sent or written")?;
-    io::print(&format!("dry run: {} frames would be sent; nothing was sent or written\n", frames.len()))?;
-    Ok(ExitCode::SUCCESS)
+impl Host<'_> {
+    /// Keeps `e` and gives the pipeline its text.
+    fn failed(&mut self, e: anyhow::Error) -> PipelineError {
+        let what = e.to_string();
+        self.error = Some(e);
+        PipelineError::Host { what }
+    }
+
+    fn out_path(&self) -> PathBuf {
+        let what = if self.args.from.is_some() { "rerun" } else { "replay" };
+        self.args.out.out.clone().unwrap_or_else(|| recording_file::derived_path(&self.args.file, what))
+    }
+
+    fn open_outputs(
+        &mut self,
+        opening: Opening,
+    ) -> anyhow::Result<Opened<std::io::BufWriter<std::fs::File>, Box<dyn Port>>> {
+        let choice = self.args.port.choice(PortSpec::Emulator)?;
+        let choice = match (choice, opening) {
+            (None, Opening::Resend { .. }) => anyhow::bail!(
+                "--no-port sends nothing and replay has nothing else to do: use --dry-run to see the frames"
+            ),
+            (choice, _) => choice,
+        };
+        let out_path = self.out_path();
+        let out = self.files.output(&out_path, Written::AsItRuns)?;
+        let transport = choice.as_ref().map(|c| c.open(self.robot, self.calibration)).transpose()?;
+        // The in-memory ports are recorded by their clock; every other port by its name.
+        let port_name = match (choice.as_ref().and_then(PortChoice::recorded_name), &transport) {
+            (Some(name), _) => name.to_string(),
+            (None, Some(t)) => t.port().name().to_string(),
+            _ => "none".into(),
+        };
+        let base_time_ns = recording_file::base_time_ns(transport.as_ref().map(|t| t.port().as_ref()));
+        let extra = match opening {
+            Opening::Resend { .. } => BTreeMap::from([("replay_of".to_string(), self.args.file.display().to_string())]),
+            Opening::Rerun { .. } => BTreeMap::new(),
+        };
+        let live = session::start_live(self.robot, &self.args.live)?;
+        let tap = live.tap();
+        self.live = Some(live);
+        let file = std::io::BufWriter::new(out.create("recording")?);
+        self.output = Some(out);
+        Ok(Opened {
+            out: file,
+            transport,
+            port_name,
+            base_time_ns,
+            metadata: recording_file::metadata(extra),
+            live: tap,
+        })
+    }
+
+    /// Commits the recording and prints what happened; the exit code.
+    fn report(
+        &mut self,
+        report: ReplayReport<std::io::BufWriter<std::fs::File>, Box<dyn Port>>,
+    ) -> anyhow::Result<ExitCode> {
+        if let Some(dry) = self.dry.take() {
+            dry.into_inner().map_err(|e| e.into_error()).map_err(stdout_error)?;
+        }
+        let out_path = self.out_path();
+        if let Some(out) = report.out {
+            out.into_inner()
+                .map_err(|e| e.into_error())
+                .with_context(|| format!("cannot finish {}", out_path.display()))?;
+        }
+        if let Some(output) = self.output.take() {
+            output.commit()?;
+        }
+        let port = report.transport.as_ref().map(|t| t.port().as_ref());
+        let port_report = || -> anyhow::Result<()> {
+            if let Some(text) = port.and_then(|p| p.report()) {
+                io::print(&format!("{text}\n"))?;
+            }
+            Ok(())
+        };
+        let code = match report.ran {
+            Ran::Dry { frames } => {
+                let written = if self.args.from.is_some() { " or written" } else { "" };
+                io::print(&format!("dry run: {frames} frames would be sent; nothing was sent{written}\n"))?;
+                return Ok(ExitCode::SUCCESS);
+            }
+            Ran::Resent { result, .. } => {
+                let file = self.args.file.display();
+                session::ended(result, &out_path, |j| {
+                    io::print(&format!("replayed {} frames of {file} into {}\n{j}\n", j.frames, out_path.display()))?;
+                    port_report()
+                })?
+            }
+            Ran::Rerun { result, counts } => session::ended(result, &out_path, |summary| {
+                session::print_summary(&out_path, &summary, &counts)?;
+                port_report()
+            })?,
+        };
+        Ok(session::sim_outcome(port, &out_path).unwrap_or(code))
+    }
+}
+
+fn stdout_error(e: std::io::Error) -> anyhow::Error {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        io::StdoutClosed.into()
+    } else {
+        anyhow::Error::new(e).context("cannot write to stdout")
+    }
+}
+
+impl ReplayHost for Host<'_> {
+    type Out = std::io::BufWriter<std::fs::File>;
+    type Port = Box<dyn Port>;
+
+    fn dry_line(&mut self, line: &str) -> Result<(), PipelineError> {
+        let out = self.dry.get_or_insert_with(|| std::io::BufWriter::new(std::io::stdout()));
+        match writeln!(out, "{line}") {
+            Ok(()) => Ok(()),
+            Err(e) => Err(self.failed(stdout_error(e))),
+        }
+    }
+
+    fn open(&mut self, opening: Opening) -> Result<Opened<Self::Out, Self::Port>, PipelineError> {
+        self.open_outputs(opening).map_err(|e| self.failed(e))
+    }
+
+    fn control(&mut self, opening: Opening) -> Result<Box<dyn Control>, PipelineError> {
+        let progress = self.args.solver.progress;
+        let control = match opening {
+            Opening::Resend { frames } => {
+                CliControl::with_keys(frames, "frames", progress, true, self.args.start_paused)
+            }
+            Opening::Rerun { poses } => CliControl::new(poses, "poses", progress, false),
+        };
+        match control {
+            Ok(c) => Ok(Box::new(c)),
+            Err(e) => Err(self.failed(e)),
+        }
+    }
+
+    fn closing_lines(&mut self) -> Vec<(LogLevel, String)> {
+        self.live.take().map(session::end_live_lines).unwrap_or_default()
+    }
 }

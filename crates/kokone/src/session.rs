@@ -1,5 +1,6 @@
-//! A recorded session, for `walk`, `run` and `replay --from` alike: checks the outputs, opens
-//! the port, hands file and port to a [`kokone_pipeline::Session`], prints the summary.
+//! A recorded session, for `walk` and `run`: checks the outputs, opens the port, hands file and
+//! port to a [`kokone_pipeline::Session`], prints the summary; and the live viewers, the exit
+//! codes and the summary that `replay` shares.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -9,9 +10,7 @@ use anyhow::Context;
 use kokone_gait::{PlannedPose, TargetsFile, WalkParams, ZmpWalkParams};
 use kokone_log::Topic;
 use kokone_model::Robot;
-use kokone_pipeline::{
-    DynamicWalk, GivenIk, Header, PipelineError, PlanParams, Session, SessionConfig, Solver, Summary,
-};
+use kokone_pipeline::{DynamicWalk, Header, PipelineError, PlanParams, Session, SessionConfig, Solver, Summary};
 use kokone_ssc32::{Calibration, Port as _, SpeedPolicy};
 
 use crate::args::{PortChoice, SendArgs};
@@ -30,8 +29,6 @@ pub struct Setup<'a> {
     /// Where the bytes go; `None`: nowhere.
     pub port: Option<PortChoice>,
     pub progress: bool,
-    /// The recorded IK stage, when only the stages after it are re-run.
-    pub given: Option<&'a [GivenIk]>,
     /// The plan is this dynamic walk's (its footsteps and ticks are recorded).
     pub dynamic: Option<&'a DynamicWalk>,
     /// Live viewers.
@@ -47,14 +44,14 @@ impl Setup<'_> {
             speed_policy: if self.send.stretch_time { SpeedPolicy::StretchTime } else { SpeedPolicy::Refuse },
             base_time_ns,
             droop_compensation: !self.send.no_droop_compensation,
-            ease_steps: self.ease_steps(None),
+            ease_steps: self.ease_steps(),
             ..SessionConfig::default()
         }
     }
 
-    /// Board moves per pose: `--ease-steps`, else the recording's (a re-run), else the default.
-    pub fn ease_steps(&self, recorded: Option<u32>) -> u32 {
-        self.send.ease_steps.or(recorded).unwrap_or(crate::args::DEFAULT_EASE_STEPS)
+    /// Board moves per pose: `--ease-steps`, else the default.
+    pub fn ease_steps(&self) -> u32 {
+        self.send.ease_steps.unwrap_or(crate::args::DEFAULT_EASE_STEPS)
     }
 }
 
@@ -98,7 +95,11 @@ pub fn start_live(robot: &Robot, live: &crate::args::LiveArgs) -> anyhow::Result
             let stopped = || stop.load(std::sync::atomic::Ordering::SeqCst);
             let subscribed = server.wait_for_subscriber(all, wait, &stopped);
             if stopped() {
-                return Err(io::Interrupted("stopped (Ctrl-C or SIGTERM) while waiting for a Foxglove viewer; nothing was recorded or sent".into()).into());
+                return Err(io::Interrupted(
+                    "stopped (Ctrl-C or SIGTERM) while waiting for a Foxglove viewer; nothing was recorded or sent"
+                        .into(),
+                )
+                .into());
             }
             if !subscribed {
                 io::info("Foxglove: no viewer subscribed to every channel in time; the session starts anyway");
@@ -132,26 +133,43 @@ pub fn end_live<W: std::io::Write + std::io::Seek, P: kokone_ssc32::Port>(
     session: &mut Session<'_, W, P>,
     live: Live,
 ) -> anyhow::Result<()> {
+    for (level, line) in end_live_lines(live) {
+        session.log(level, &line)?;
+    }
+    Ok(())
+}
+
+/// Ends the live streams and says what they could not take, as lines for `/log`.
+pub fn end_live_lines(live: Live) -> Vec<(kokone_log::foxglove::LogLevel, String)> {
     use kokone_log::foxglove::LogLevel;
+    let mut lines = Vec::new();
     // A stream's queue overflowed: said on /log, in the recording's own words.
-    let dropped = |session: &mut Session<'_, W, P>, n: u64, viewer: &str, queue: usize| {
-        if n == 0 {
-            return Ok(());
+    let mut dropped = |n: u64, viewer: &str, queue: usize| {
+        if n > 0 {
+            lines.push((
+                LogLevel::Warning,
+                format!(
+                    "live stream: {n} messages dropped from the {viewer} stream (its queue of {queue} was full); the recording holds them all"
+                ),
+            ));
         }
-        let line = format!(
-            "live stream: {n} messages dropped from the {viewer} stream (its queue of {queue} was full); the recording holds them all"
-        );
-        session.log(LogLevel::Warning, &line)
     };
+    if let Some(server) = &live.foxglove {
+        dropped(server.dropped(), "Foxglove", kokone_live::QUEUE_MESSAGES);
+    }
+    if let Some(stream) = &live.rerun {
+        dropped(stream.dropped(), "rerun", kokone_rerun::LIVE_QUEUE_MESSAGES);
+    }
     if let Some(server) = live.foxglove {
-        dropped(session, server.dropped(), "Foxglove", kokone_live::QUEUE_MESSAGES)?;
         let gone = server.disconnects();
         if gone > 0 {
-            let line = format!(
-                "live stream: {gone} Foxglove client(s) went away during the session (one that does not read is disconnected after {} messages); the recording holds every message",
-                kokone_live::CLIENT_BACKLOG_MESSAGES
-            );
-            session.log(LogLevel::Warning, &line)?;
+            lines.push((
+                LogLevel::Warning,
+                format!(
+                    "live stream: {gone} Foxglove client(s) went away during the session (one that does not read is disconnected after {} messages); the recording holds every message",
+                    kokone_live::CLIENT_BACKLOG_MESSAGES
+                ),
+            ));
         }
         let report = server.finish();
         io::info(&format!(
@@ -160,20 +178,19 @@ pub fn end_live<W: std::io::Write + std::io::Seek, P: kokone_ssc32::Port>(
         ));
     }
     if let Some(stream) = live.rerun {
-        dropped(session, stream.dropped(), "rerun", kokone_rerun::LIVE_QUEUE_MESSAGES)?;
         let report = stream.finish();
         if report.timed_out {
             let line = format!(
                 "live stream: the rerun viewer did not take the stream within {} s; the session ended without it (the recording holds every message)",
                 kokone_rerun::LIVE_FINISH_TIMEOUT.as_secs()
             );
-            session.log(LogLevel::Warning, &line)?;
             io::warn(&line);
+            lines.push((LogLevel::Warning, line));
         } else {
             io::info(&format!("rerun: {} messages streamed, {} dropped", report.logged, report.dropped));
         }
     }
-    Ok(())
+    lines
 }
 
 /// What a session's plan came from, for its `/plan/params`.
@@ -190,8 +207,6 @@ pub enum Origin {
         /// The smallest accepted margin.
         min_margin_m: Option<f64>,
     },
-    /// A recording's plan, re-run.
-    Recorded(Box<PlanParams>),
 }
 
 /// Records a session: checks the outputs, opens the port, writes the header, runs the plan,
@@ -217,20 +232,14 @@ pub fn session(
         _ => "none".into(),
     };
     let send_unconverged = s.send.send_unconverged;
-    let origin_ease = match &origin {
-        Origin::Recorded(recorded) => Some(recorded.ease_steps),
-        _ => None,
-    };
     let params: PlanParams = match origin {
         Origin::Walk(walk) => PlanParams::walk(walk, plan.len(), &solver, port, send_unconverged),
         Origin::Zmp(zmp) => PlanParams::zmp(zmp, plan.len(), &solver, port, send_unconverged),
         Origin::Targets { file, min_margin_m } => {
             PlanParams::targets(*file, min_margin_m, plan.len(), &solver, port, send_unconverged)
         }
-        // A re-run records what it re-ran with.
-        Origin::Recorded(recorded) => recorded.rerun_with(&solver, port, send_unconverged),
     };
-    let ease_steps = s.ease_steps(origin_ease);
+    let ease_steps = s.ease_steps();
     let params = PlanParams { droop_compensation: !s.send.no_droop_compensation, ease_steps, ..params };
     // Offline (virtual clock) recordings start at t = 0 so that they are reproducible; real-time
     // ones carry the wall clock.
@@ -252,7 +261,7 @@ pub fn session(
         session.record_dynamic_walk(d.clone());
     }
     let mut control = CliControl::new(plan.len() as u64, "poses", s.progress, false)?;
-    let result = session.run(plan, s.given, &mut control);
+    let result = session.run(plan, None, &mut control);
     drop(control);
     end_live(&mut session, live)?;
     let counts = session.counts().clone();
@@ -263,7 +272,7 @@ pub fn session(
     }
     let port = transport.as_ref().map(|t| t.port().as_ref());
     let code = ended(result, &out_path, |summary| {
-        print_summary(robot, &out_path, plan, &summary, &counts)?;
+        print_summary(&out_path, &summary, &counts)?;
         if let Some(report) = port.and_then(|p| p.report()) {
             io::print(&format!("{report}\n"))?;
         }
@@ -301,50 +310,14 @@ pub fn ended<T>(
     }
 }
 
-fn print_summary(
-    robot: &Robot,
-    out: &Path,
-    plan: &[PlannedPose],
-    summary: &Summary,
-    counts: &BTreeMap<Topic, u64>,
-) -> anyhow::Result<()> {
+pub fn print_summary(out: &Path, summary: &Summary, counts: &BTreeMap<Topic, u64>) -> anyhow::Result<()> {
     let total: u64 = counts.values().sum();
     // The simulator's and the dynamic walk's channels are declared when first written.
     let declared = Topic::ALL.len() + Topic::LATE.iter().filter(|t| counts.contains_key(t)).count();
-    let c = kokone_gait::clearance(robot, plan);
-    let clearance = if plan.len() > 1 {
-        format!(
-            "between keyframes: soles at least {:.1} mm apart (move to pose {}); lowest moving sole {:.1} mm {} the floor\n",
-            c.min_gap_m * 1000.0,
-            c.min_gap_pose,
-            c.min_swing_height_m.abs() * 1000.0,
-            if c.min_swing_height_m >= -1e-9 { "above" } else { "below" }
-        )
-    } else {
-        String::new()
-    };
-    let stiffness = match kokone_gait::stance_limit(robot, plan) {
-        Some(l) => {
-            let servo = &robot.description().servo_model;
-            let have = servo
-                .full_torque_error_rad
-                .map_or(String::new(), |e| format!("; the servo gives it at {:.2}°", e.to_degrees()));
-            match l.critical_full_torque_error_rad {
-                Some(c) => format!(
-                    "on one foot: the servos must give full torque within {:.2}° of error (pose {}: {:.2} N·m/rad){have}\n",
-                    c.to_degrees(),
-                    l.pose,
-                    l.critical_stiffness_n_m_per_rad
-                ),
-                None => String::new(),
-            }
-        }
-        None => String::new(),
-    };
     io::print(&format!(
-        "recorded {}\n{}{clearance}{stiffness}messages: {total} on {} of the {declared} channels declared\n",
+        "recorded {}\n{}messages: {total} on {} of the {declared} channels declared\n",
         out.display(),
-        summary.text(plan),
+        summary.text(),
         counts.len(),
     ))
 }

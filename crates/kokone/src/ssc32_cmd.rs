@@ -46,8 +46,10 @@ pub struct EmulatorArgs {
 struct EmulatorSummary {
     pty: String,
     served_s: f64,
-    bytes_received: usize,
-    chunks_received: usize,
+    bytes_received: u64,
+    chunks_received: u64,
+    /// Malformed lines in all; the first 1000 are listed.
+    malformed_lines_total: u64,
     malformed_lines: Vec<String>,
 }
 
@@ -66,8 +68,9 @@ pub fn emulator(args: &EmulatorArgs) -> anyhow::Result<ExitCode> {
         EmulatorSummary {
             pty: emulator.path().to_string(),
             served_s: emulator.now().as_secs_f64(),
-            bytes_received: board.received().iter().map(|r| r.bytes.len()).sum(),
-            chunks_received: board.received().len(),
+            bytes_received: board.received_totals().bytes,
+            chunks_received: board.received_totals().writes,
+            malformed_lines_total: board.received_totals().malformed_lines,
             malformed_lines: board.errors().iter().map(ToString::to_string).collect(),
         }
     };

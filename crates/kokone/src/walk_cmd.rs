@@ -176,7 +176,6 @@ impl SessionArgs {
             out: self.out.out.clone(),
             port: self.port.choice(PortSpec::Emulator)?,
             progress: self.solver.progress,
-            given: None,
             dynamic: None,
             live: self.live.clone(),
         })
