@@ -388,3 +388,66 @@ fn check_memory_is_bounded_by_the_chunks_not_the_records() {
     assert!(kb < file_kb + 48 * 1024, "check peaked at {kb} kB on a {file_kb} kB file");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The peak anonymous memory (RssAnon, kB: not the mapped file's pages) of a command, polled
+/// from /proc while it runs.
+fn peak_anon_kb(args: &[&str], limit: Duration) -> (Output, u64) {
+    let mut child = bin().args(args).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let status = format!("/proc/{}/status", child.id());
+    let started = Instant::now();
+    let mut peak = 0;
+    loop {
+        if let Ok(text) = std::fs::read_to_string(&status)
+            && let Some(kb) = text
+                .lines()
+                .find_map(|l| l.strip_prefix("RssAnon:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        {
+            peak = peak.max(kb);
+        }
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        assert!(started.elapsed() < limit, "kokone {args:?} still ran after {limit:?}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let mut stderr = Vec::new();
+    child.stderr.take().unwrap().read_to_end(&mut stderr).unwrap();
+    (Output { status: child.wait().unwrap(), stdout: Vec::new(), stderr }, peak)
+}
+
+#[test]
+fn inspect_check_and_recover_stream_a_large_recording() {
+    let dir = scratch("h2-stream");
+    // 300 MB of uncompressed chunks: a recording larger than any memory these readers use.
+    let path = dir.join("large.mcap");
+    let mut w = mcap::WriteOptions::new()
+        .compression(None)
+        .chunk_size(Some(1 << 20))
+        .create(std::io::BufWriter::new(std::fs::File::create(&path).unwrap()))
+        .unwrap();
+    let schema = w.add_schema("their.Type", "jsonschema", br#"{"type":"object"}"#).unwrap();
+    let channel = w.add_channel(schema, "/theirs", "json", &std::collections::BTreeMap::new()).unwrap();
+    let payload = format!("{{\"pad\":\"{}\"}}", "x".repeat(1000));
+    for i in 0..300_000u64 {
+        let header =
+            mcap::records::MessageHeader { channel_id: channel, sequence: i as u32, log_time: i, publish_time: i };
+        w.write_to_known_channel(&header, payload.as_bytes()).unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    let file_kb = std::fs::metadata(&path).unwrap().len() / 1024;
+    let fixed = dir.join("fixed.mcap");
+    for args in [
+        vec!["inspect".to_string(), s(&path)],
+        vec!["check".to_string(), s(&path)],
+        vec!["recover".to_string(), s(&path), s(&fixed)],
+    ] {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let (out, kb) = peak_anon_kb(&args, Duration::from_secs(300));
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(kb < 64 * 1024, "kokone {args:?} took {kb} kB of its own memory for a {file_kb} kB file");
+    }
+    assert_eq!(inspect(&fixed)["messages"], 300_000);
+    std::fs::remove_dir_all(&dir).ok();
+}

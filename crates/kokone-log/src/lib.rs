@@ -28,6 +28,6 @@ pub mod summary;
 pub mod topic;
 
 pub use error::LogError;
-pub use reader::{Recording, read};
+pub use reader::{Recording, read, read_summary};
 pub use recorder::{Recorder, Tap};
 pub use topic::{Message, Topic};

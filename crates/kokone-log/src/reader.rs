@@ -127,6 +127,22 @@ pub struct Recording {
     pub data_end: bool,
     /// Messages the file's statistics record says it holds, when that record was read.
     pub declared_messages: Option<u64>,
+    /// Complete messages read on declared channels, kept in `messages` or not
+    /// ([`read_summary`] keeps none).
+    pub messages_read: u64,
+    /// Per channel id: the messages read and their log-time range.
+    pub channel_stats: BTreeMap<u16, ChannelStats>,
+}
+
+/// What was read of one channel.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ChannelStats {
+    /// Messages.
+    pub messages: u64,
+    /// The first log time, ns.
+    pub first_ns: u64,
+    /// The last log time, ns.
+    pub last_ns: u64,
 }
 
 impl Recording {
@@ -190,7 +206,7 @@ impl Recording {
     pub fn messages_lost(&self) -> Option<u64> {
         let counted: Option<u64> = self.damage.iter().map(|d| d.messages_lost).sum();
         match (self.declared_messages, counted) {
-            (Some(declared), _) => Some(declared.saturating_sub(self.messages.len() as u64)),
+            (Some(declared), _) => Some(declared.saturating_sub((self.messages.len() as u64).max(self.messages_read))),
             (None, n) => n,
         }
     }
@@ -203,13 +219,31 @@ struct PendingMessage {
     sequence: u32,
     log_time_ns: u64,
     data: Vec<u8>,
-    /// Index into the damage list of the damage just before it, if any, for loss counting.
-    after_damage: Option<usize>,
+}
+
+/// What a scan does with the messages it reads.
+enum Keep<'f> {
+    /// Keeps them all ([`read`]).
+    All,
+    /// Counts them ([`read_summary`]).
+    Counts,
+    /// Hands each on a channel of `channels` to `visit`, in file order ([`visit_messages`]).
+    Visit {
+        /// The channels, from a first scan.
+        channels: &'f BTreeMap<u16, ChannelInfo>,
+        /// The visitor.
+        visit: &'f mut dyn FnMut(RecordedMessage),
+    },
 }
 
 /// The file's records, scanned.
-struct Scan<'a> {
+struct Scan<'a, 'f> {
     bytes: &'a [u8],
+    keep: Keep<'f>,
+    /// The sequence number of the last message read (loss counting across damage).
+    last_sequence: Option<u32>,
+    /// Messages read, on any channel id.
+    seen: u64,
     rec: Recording,
     schema_names: BTreeMap<u16, String>,
     pending: Vec<PendingMessage>,
@@ -224,11 +258,35 @@ struct Scan<'a> {
 /// Reads every complete message of a recording. A truncated or damaged file is not an error:
 /// `damage` says what was skipped. A file that is not MCAP at all is.
 pub fn read(bytes: &[u8]) -> Result<Recording, LogError> {
+    scan(bytes, Keep::All)
+}
+
+/// [`read`] without keeping the messages: channels, schemas, metadata, attachments, damage and
+/// each channel's counts ([`Recording::channel_stats`]) in memory bounded by the largest chunk,
+/// whatever the number of messages.
+pub fn read_summary(bytes: &[u8]) -> Result<Recording, LogError> {
+    scan(bytes, Keep::Counts)
+}
+
+/// Hands every complete message on one of `channels` (those of a [`read_summary`] of the same
+/// bytes) to `visit`, in file order: the messages [`read`] keeps, one at a time.
+pub fn visit_messages(
+    bytes: &[u8],
+    channels: &BTreeMap<u16, ChannelInfo>,
+    visit: &mut dyn FnMut(RecordedMessage),
+) -> Result<(), LogError> {
+    scan(bytes, Keep::Visit { channels, visit }).map(|_| ())
+}
+
+fn scan(bytes: &[u8], keep: Keep<'_>) -> Result<Recording, LogError> {
     if bytes.len() < mcap::MAGIC.len() || bytes[..mcap::MAGIC.len()] != *mcap::MAGIC {
         return Err(LogError::NotARecording { what: "the file does not start with the MCAP magic bytes".into() });
     }
     let mut scan = Scan {
         bytes,
+        keep,
+        last_sequence: None,
+        seen: 0,
         rec: Recording::default(),
         schema_names: BTreeMap::new(),
         pending: Vec::new(),
@@ -405,7 +463,7 @@ fn chunk_records(content: &[u8]) -> Result<Vec<Record<'_>>, String> {
     Ok(out)
 }
 
-impl Scan<'_> {
+impl Scan<'_, '_> {
     fn run(&mut self) {
         let bytes = self.bytes;
         let mut pos = mcap::MAGIC.len();
@@ -539,13 +597,41 @@ impl Scan<'_> {
                 }
             }
             Record::Message { header, data } => {
-                self.pending.push(PendingMessage {
-                    channel_id: header.channel_id,
-                    sequence: header.sequence,
-                    log_time_ns: header.log_time,
-                    data: data.into_owned(),
-                    after_damage: self.open_damage.take(),
+                // Loss counting from the sequence numbers: the gap across each damaged stretch.
+                if let Some(d) = self.open_damage.take() {
+                    let before = self.last_sequence.map_or(0, |s| u64::from(s) + 1);
+                    self.rec.damage[d].messages_lost = Some(u64::from(header.sequence).saturating_sub(before));
+                }
+                self.last_sequence = Some(header.sequence);
+                self.seen += 1;
+                let stats = self.rec.channel_stats.entry(header.channel_id).or_insert(ChannelStats {
+                    messages: 0,
+                    first_ns: header.log_time,
+                    last_ns: header.log_time,
                 });
+                stats.messages += 1;
+                stats.first_ns = stats.first_ns.min(header.log_time);
+                stats.last_ns = stats.last_ns.max(header.log_time);
+                match &mut self.keep {
+                    Keep::All => self.pending.push(PendingMessage {
+                        channel_id: header.channel_id,
+                        sequence: header.sequence,
+                        log_time_ns: header.log_time,
+                        data: data.into_owned(),
+                    }),
+                    Keep::Counts => {}
+                    Keep::Visit { channels, visit } => {
+                        if let Some(c) = channels.get(&header.channel_id) {
+                            visit(RecordedMessage {
+                                topic: c.topic.clone(),
+                                schema_name: c.schema_name.clone(),
+                                sequence: header.sequence,
+                                log_time_ns: header.log_time,
+                                data: data.into_owned(),
+                            });
+                        }
+                    }
+                }
             }
             Record::Metadata(m) => {
                 self.rec.metadata.insert(m.name, m.metadata);
@@ -585,34 +671,26 @@ impl Scan<'_> {
 
     fn finish(mut self) -> Recording {
         let mut rec = self.rec;
-        // Loss counting from the sequence numbers: the gap across each damaged stretch.
-        let mut last_sequence: Option<u32> = None;
-        for m in &self.pending {
-            if let Some(d) = m.after_damage {
-                let before = last_sequence.map_or(0, |s| u64::from(s) + 1);
-                rec.damage[d].messages_lost = Some(u64::from(m.sequence).saturating_sub(before));
-            }
-            last_sequence = Some(m.sequence);
-        }
         // Damage at the end: the summary's statistics tell what was lost after the last message.
         if let (Some(d), Some(declared)) = (self.open_damage, rec.declared_messages)
             && rec.damage[d].messages_lost.is_none()
         {
-            let read = self.pending.len() as u64;
             let counted: u64 = rec.damage.iter().filter_map(|d| d.messages_lost).sum();
-            rec.damage[d].messages_lost = Some(declared.saturating_sub(read + counted));
+            rec.damage[d].messages_lost = Some(declared.saturating_sub(self.seen + counted));
         }
-        let mut undeclared = 0u64;
+        let undeclared: u64 =
+            rec.channel_stats.iter().filter(|(id, _)| !rec.channels.contains_key(id)).map(|(_, s)| s.messages).sum();
+        rec.channel_stats.retain(|id, _| rec.channels.contains_key(id));
+        rec.messages_read = self.seen - undeclared;
         for m in self.pending.drain(..) {
-            match rec.channels.get(&m.channel_id) {
-                Some(c) => rec.messages.push(RecordedMessage {
+            if let Some(c) = rec.channels.get(&m.channel_id) {
+                rec.messages.push(RecordedMessage {
                     topic: c.topic.clone(),
                     schema_name: c.schema_name.clone(),
                     sequence: m.sequence,
                     log_time_ns: m.log_time_ns,
                     data: m.data,
-                }),
-                None => undeclared += 1,
+                });
             }
         }
         if undeclared > 0 {

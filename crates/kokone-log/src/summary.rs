@@ -52,18 +52,39 @@ pub struct ChannelSummary {
 impl Summary {
     /// The summary of `rec`, read from the file named `file`.
     pub fn of(file: &str, rec: &Recording) -> Summary {
+        // From the messages when they were kept, else from the counts of a
+        // `reader::read_summary`.
         let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
-        for m in &rec.messages {
-            *counts.entry(m.topic.as_str()).or_default() += 1;
-        }
+        let (messages, start_ns, end_ns) = if !rec.messages.is_empty() || rec.channel_stats.is_empty() {
+            for m in &rec.messages {
+                *counts.entry(m.topic.as_str()).or_default() += 1;
+            }
+            (
+                rec.messages.len(),
+                rec.messages.iter().map(|m| m.log_time_ns).min(),
+                rec.messages.iter().map(|m| m.log_time_ns).max(),
+            )
+        } else {
+            for (id, stats) in &rec.channel_stats {
+                if let Some(c) = rec.channels.get(id) {
+                    *counts.entry(c.topic.as_str()).or_default() +=
+                        usize::try_from(stats.messages).unwrap_or(usize::MAX);
+                }
+            }
+            (
+                usize::try_from(rec.messages_read).unwrap_or(usize::MAX),
+                rec.channel_stats.values().map(|s| s.first_ns).min(),
+                rec.channel_stats.values().map(|s| s.last_ns).max(),
+            )
+        };
         Summary {
             file: file.to_string(),
             complete: rec.complete,
             damage: rec.damage.clone(),
             messages_lost: rec.messages_lost(),
-            messages: rec.messages.len(),
-            start_ns: rec.messages.iter().map(|m| m.log_time_ns).min(),
-            end_ns: rec.messages.iter().map(|m| m.log_time_ns).max(),
+            messages,
+            start_ns,
+            end_ns,
             channels: rec
                 .channels
                 .values()

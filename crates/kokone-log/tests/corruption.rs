@@ -154,3 +154,48 @@ fn a_chunk_that_claims_a_huge_size_is_damage_not_an_allocation() {
     assert_eq!(rec.damage.len(), 1);
     assert!(!rec.is_sound());
 }
+
+/// The streaming readers ([`kokone_log::read_summary`], `recover_bytes`) agree with the reader
+/// that keeps every message, on every golden and on seeded corruptions of it: the same
+/// declarations, damage, counts and summary, and the same recovered file byte for byte.
+#[test]
+fn the_streaming_readers_agree_with_the_whole_reader() {
+    for (n, (name, bytes)) in goldens().into_iter().enumerate() {
+        let mut rng = ChaCha8Rng::seed_from_u64(77 + n as u64);
+        for k in 0..40 {
+            let mut bad = bytes.clone();
+            if k > 0 {
+                let at = rng.random_range(0..bad.len());
+                if rng.random_bool(0.2) {
+                    bad.truncate(at);
+                } else {
+                    bad[at] ^= 1 << rng.random_range(0..8u8);
+                }
+            }
+            let (Ok(whole), Ok(lean)) = (kokone_log::read(&bad), kokone_log::read_summary(&bad)) else {
+                assert!(kokone_log::read(&bad).is_err() && kokone_log::read_summary(&bad).is_err(), "{name} {k}");
+                continue;
+            };
+            assert!(lean.messages.is_empty());
+            assert_eq!(lean.messages_read, whole.messages.len() as u64, "{name} {k}");
+            assert_eq!(
+                (&lean.channels, &lean.schemas, &lean.metadata, &lean.damage, lean.complete),
+                (&whole.channels, &whole.schemas, &whole.metadata, &whole.damage, whole.complete),
+                "{name} {k}"
+            );
+            assert_eq!(lean.messages_lost(), whole.messages_lost(), "{name} {k}");
+            assert_eq!(
+                kokone_log::summary::Summary::of(&name, &lean),
+                kokone_log::summary::Summary::of(&name, &whole),
+                "{name} {k}"
+            );
+            if whole.messages.is_empty() {
+                continue;
+            }
+            let (a, ra) = kokone_log::recover::recover(&whole, Cursor::new(Vec::new())).unwrap();
+            let (b, rb) = kokone_log::recover::recover_bytes(&bad, Cursor::new(Vec::new())).unwrap();
+            assert_eq!(ra, rb, "{name} {k}");
+            assert!(a.into_inner() == b.into_inner(), "{name} {k}: the recovered files differ");
+        }
+    }
+}

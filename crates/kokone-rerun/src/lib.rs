@@ -549,10 +549,10 @@ pub struct LiveReport {
 }
 
 /// The longest a session waits at its end for its rerun stream to be converted and flushed.
-pub const LIVE_FINISH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(3);
+pub const LIVE_FINISH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(12);
 
 /// The longest the stream's flush may take of that.
-const LIVE_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
+const LIVE_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// Messages waiting to be converted, at most.
 pub const LIVE_QUEUE_MESSAGES: usize = 8192;
@@ -632,8 +632,11 @@ impl LiveRerun {
                     let _ = c.finish(&stream);
                 }
                 let flushed = stream.flush_with_timeout(LIVE_FLUSH_TIMEOUT).is_ok();
-                let _ = done_sender.send((logged, flushed));
+                // The stream's drop hands its last batches to the viewer (and waits for its
+                // sink): only then is the stream done. Against a viewer that does not answer,
+                // it waits without end, and the session leaves it at its deadline.
                 drop(stream);
+                let _ = done_sender.send((logged, flushed));
             })
             .ok();
         Ok(LiveRerun { sender: Some(sender), _thread: thread, done, dropped: std::sync::Arc::default() })
@@ -679,8 +682,7 @@ impl LiveRerun {
         }
         let left = deadline.saturating_duration_since(std::time::Instant::now());
         match self.done.recv_timeout(left) {
-            // The stream is dropped after its report, and its drop may still wait on the
-            // viewer: the thread is left to end on its own, not joined.
+            // The thread is never joined: against a viewer that does not answer it does not end.
             Ok((logged, flushed)) => LiveReport { logged, dropped: self.dropped(), timed_out: !flushed },
             Err(_) => LiveReport { logged: 0, dropped: self.dropped(), timed_out: true },
         }

@@ -117,6 +117,62 @@ pub fn open_input(path: &Path, name: &str, limit: u64) -> anyhow::Result<File> {
     File::open(path).with_context(cannot)
 }
 
+/// A recording mapped into memory ([`map_recording`]): its bytes without reading them all.
+pub type Mapped = memmap2::Mmap;
+
+/// Maps the recording `path` (a regular file of at most [`RECORDING_MAX_BYTES`]) read-only:
+/// the readers that go through a file once (`inspect`, `check`, `recover`) then take only the
+/// pages they touch, and memory follows the largest chunk, not the file. An empty file is
+/// read, not mapped (there is nothing to map).
+pub fn map_recording(path: &Path) -> anyhow::Result<MappedOrRead> {
+    let name = path.display().to_string();
+    let file = open_input(path, &name, RECORDING_MAX_BYTES)?;
+    if file.metadata().with_context(|| format!("cannot read {name}"))?.len() == 0 {
+        return Ok(MappedOrRead::Read(Vec::new()));
+    }
+    // The map is read-only and private to this process; Kokone never writes a file it reads
+    // (`Files` refuses such an output). Another program truncating the file while it is mapped
+    // would end the process with SIGBUS, as for ripgrep, which maps its inputs the same way.
+    #[allow(unsafe_code, reason = "a read-only map of a regular file, see above")]
+    // SAFETY: see the comment above: the file is not modified by this process while mapped.
+    let map = unsafe { memmap2::Mmap::map(&file) }.with_context(|| format!("cannot map {name}"))?;
+    Ok(MappedOrRead::Mapped(map))
+}
+
+/// A recording's bytes: mapped, or read when there was nothing to map.
+#[derive(Debug)]
+pub enum MappedOrRead {
+    /// Mapped.
+    Mapped(Mapped),
+    /// Read (an empty file).
+    Read(Vec<u8>),
+}
+
+impl std::ops::Deref for MappedOrRead {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match self {
+            MappedOrRead::Mapped(m) => m,
+            MappedOrRead::Read(v) => v,
+        }
+    }
+}
+
+/// Reads a recording's declarations and counts, not its messages (`inspect`, `recover`); warns
+/// when it is damaged or unfinished.
+pub fn read_recording_summary(path: &Path, bytes: &[u8]) -> anyhow::Result<Recording> {
+    let rec =
+        kokone_log::read_summary(bytes).with_context(|| format!("{} is not a readable recording", path.display()))?;
+    if let Some(problem) = rec.problem() {
+        warn(&format!(
+            "{} is damaged or incomplete: {problem}; its {} readable messages are used (`kokone recover` makes a clean copy)",
+            path.display(),
+            rec.messages_read
+        ));
+    }
+    Ok(rec)
+}
+
 /// Reads a JSON input as text (UTF-8, a leading byte-order mark dropped).
 pub fn read_text(path: &Path, what: &'static str) -> anyhow::Result<String> {
     let bytes = read_input(path, &format!("{what} {}", path.display()), JSON_MAX_BYTES)?;

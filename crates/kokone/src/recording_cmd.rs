@@ -22,7 +22,8 @@ pub struct InspectArgs {
 }
 
 pub fn inspect(args: &InspectArgs) -> anyhow::Result<ExitCode> {
-    let rec = io::read_recording(&args.file)?;
+    let bytes = io::map_recording(&args.file)?;
+    let rec = io::read_recording_summary(&args.file, &bytes)?;
     let summary = Summary::of(&args.file.display().to_string(), &rec);
     if args.json {
         return io::print_json(&summary);
@@ -48,7 +49,7 @@ pub struct CheckArgs {
 const CHECK_PROBLEMS: u8 = 3;
 
 pub fn check(args: &CheckArgs) -> anyhow::Result<ExitCode> {
-    let bytes = io::read_input(&args.file, &args.file.display().to_string(), io::RECORDING_MAX_BYTES)?;
+    let bytes = io::map_recording(&args.file)?;
     let report = kokone_log::check::check(&bytes);
     if args.json {
         io::print_json(&report)?;
@@ -212,8 +213,9 @@ pub struct RecoverArgs {
 pub fn recover(args: &RecoverArgs, files: Files) -> anyhow::Result<ExitCode> {
     let mut files = files.and_reading(&args.broken);
     let out = files.output(&args.out, Written::AtTheEnd)?;
-    let rec = io::read_recording(&args.broken)?;
-    if rec.messages.is_empty() {
+    let bytes = io::map_recording(&args.broken)?;
+    let rec = io::read_recording_summary(&args.broken, &bytes)?;
+    if rec.messages_read == 0 {
         anyhow::bail!(
             "{} holds no complete message: nothing recovered, {} not written{}",
             args.broken.display(),
@@ -222,7 +224,7 @@ pub fn recover(args: &RecoverArgs, files: Files) -> anyhow::Result<ExitCode> {
         );
     }
     let file = std::io::BufWriter::new(out.create("recording")?);
-    let (written, report) = kokone_log::recover::recover(&rec, file)?;
+    let (written, report) = kokone_log::recover::recover_bytes(&bytes, file)?;
     written
         .into_inner()
         .map_err(|e| e.into_error())
