@@ -426,9 +426,10 @@ fn inspect_check_and_recover_stream_a_large_recording() {
         .chunk_size(Some(1 << 20))
         .create(std::io::BufWriter::new(std::fs::File::create(&path).unwrap()))
         .unwrap();
-    let schema = w.add_schema("their.Type", "jsonschema", br#"{"type":"object"}"#).unwrap();
-    let channel = w.add_channel(schema, "/theirs", "json", &std::collections::BTreeMap::new()).unwrap();
-    let payload = format!("{{\"pad\":\"{}\"}}", "x".repeat(1000));
+    // On Kokone's /log, so that serve has something to serve.
+    let schema = w.add_schema("foxglove.Log", "jsonschema", br#"{"type":"object"}"#).unwrap();
+    let channel = w.add_channel(schema, "/log", "json", &std::collections::BTreeMap::new()).unwrap();
+    let payload = format!("{{\"message\":\"{}\"}}", "x".repeat(1000));
     for i in 0..300_000u64 {
         let header =
             mcap::records::MessageHeader { channel_id: channel, sequence: i as u32, log_time: i, publish_time: i };
@@ -442,6 +443,14 @@ fn inspect_check_and_recover_stream_a_large_recording() {
         vec!["inspect".to_string(), s(&path)],
         vec!["check".to_string(), s(&path)],
         vec!["recover".to_string(), s(&path), s(&fixed)],
+        vec![
+            "serve".to_string(),
+            s(&path),
+            "--foxglove".into(),
+            "127.0.0.1:0".into(),
+            "--duration-s".into(),
+            "1".into(),
+        ],
     ] {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let (out, kb) = peak_anon_kb(&args, Duration::from_secs(300));

@@ -348,6 +348,109 @@ pub struct ServedMessage {
     pub data: Vec<u8>,
 }
 
+/// A player's messages, in log-time order.
+pub trait Feed {
+    /// The first and last log times.
+    fn range_ns(&self) -> (u64, u64);
+    /// The topics it has messages on.
+    fn topics(&self) -> Vec<Topic>;
+    /// Goes to the first message at or after `to_ns`.
+    fn seek(&mut self, to_ns: u64);
+    /// The next message if it is due at `now_ns`, taken.
+    fn next_due(&mut self, now_ns: u64) -> Option<ServedMessage>;
+    /// Whether every message has been taken.
+    fn is_done(&mut self) -> bool;
+}
+
+/// Messages held in memory.
+#[derive(Debug)]
+pub struct InMemory {
+    messages: Vec<ServedMessage>,
+    next: usize,
+}
+
+impl InMemory {
+    /// `messages` in any order; served in log-time order.
+    pub fn new(mut messages: Vec<ServedMessage>) -> Self {
+        messages.sort_by_key(|m| m.log_time_ns);
+        InMemory { messages, next: 0 }
+    }
+}
+
+impl Feed for InMemory {
+    fn range_ns(&self) -> (u64, u64) {
+        (self.messages.first().map_or(0, |m| m.log_time_ns), self.messages.last().map_or(0, |m| m.log_time_ns))
+    }
+
+    fn topics(&self) -> Vec<Topic> {
+        let mut t: Vec<Topic> = self.messages.iter().map(|m| m.topic).collect();
+        t.sort_unstable();
+        t.dedup();
+        t
+    }
+
+    fn seek(&mut self, to_ns: u64) {
+        self.next = self.messages.partition_point(|m| m.log_time_ns < to_ns);
+    }
+
+    fn next_due(&mut self, now_ns: u64) -> Option<ServedMessage> {
+        let m = self.messages.get(self.next).filter(|m| m.log_time_ns <= now_ns)?.clone();
+        self.next += 1;
+        Some(m)
+    }
+
+    fn is_done(&mut self) -> bool {
+        self.next >= self.messages.len()
+    }
+}
+
+/// A finished recording's messages read chunk by chunk through its index
+/// ([`kokone_log::indexed::IndexedMessages`]): memory follows a chunk, not the file. Only
+/// Kokone's channels are served.
+#[derive(Debug)]
+pub struct Indexed<'a> {
+    messages: kokone_log::indexed::IndexedMessages<'a>,
+    range: (u64, u64),
+    topics: Vec<Topic>,
+}
+
+impl<'a> Indexed<'a> {
+    /// The feed of `messages`, whose log times span `range` on Kokone's `topics`.
+    pub fn new(messages: kokone_log::indexed::IndexedMessages<'a>, range: (u64, u64), topics: Vec<Topic>) -> Self {
+        Indexed { messages, range, topics }
+    }
+}
+
+impl Feed for Indexed<'_> {
+    fn range_ns(&self) -> (u64, u64) {
+        self.range
+    }
+
+    fn topics(&self) -> Vec<Topic> {
+        self.topics.clone()
+    }
+
+    fn seek(&mut self, to_ns: u64) {
+        self.messages.seek(to_ns);
+    }
+
+    fn next_due(&mut self, now_ns: u64) -> Option<ServedMessage> {
+        loop {
+            if self.messages.peek()?.log_time_ns > now_ns {
+                return None;
+            }
+            let m = self.messages.take()?;
+            if let Some(topic) = m.kokone_topic() {
+                return Some(ServedMessage { topic, log_time_ns: m.log_time_ns, data: m.data });
+            }
+        }
+    }
+
+    fn is_done(&mut self) -> bool {
+        self.messages.peek().is_none()
+    }
+}
+
 /// Playback state shared between the server's listener and the player loop.
 #[derive(Debug, Clone, Copy)]
 struct Clock {
@@ -401,12 +504,12 @@ impl ServerListener for Control {
 }
 
 /// A recording served over the Foxglove WebSocket protocol with playback control.
-pub struct Player {
+pub struct Player<'a> {
     handle: Option<WebSocketServerHandle>,
     /// The context the channels live in (they close with it).
     _ctx: Arc<Context>,
     clock: Arc<Mutex<Clock>>,
-    messages: Vec<ServedMessage>,
+    messages: Box<dyn Feed + 'a>,
     range: (u64, u64),
     addr: String,
     /// The URDF's channel and message, published whenever playback starts or seeks.
@@ -415,19 +518,18 @@ pub struct Player {
     channels: BTreeMap<Topic, Arc<RawChannel>>,
 }
 
-impl std::fmt::Debug for Player {
+impl std::fmt::Debug for Player<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Player").field("addr", &self.addr).field("messages", &self.messages.len()).finish()
+        f.debug_struct("Player").field("addr", &self.addr).field("range", &self.range).finish()
     }
 }
 
-impl Player {
-    /// Serves `messages` (any order; served in log-time order) on `addr`, paused at the
-    /// first, with the URDF on [`ROBOT_DESCRIPTION_TOPIC`].
-    pub fn start(addr: &str, mut messages: Vec<ServedMessage>, urdf: Option<&str>) -> Result<Player, LiveError> {
+impl<'a> Player<'a> {
+    /// Serves `messages` (in log-time order) on `addr`, paused at the first, with the URDF on
+    /// [`ROBOT_DESCRIPTION_TOPIC`].
+    pub fn start(addr: &str, messages: Box<dyn Feed + 'a>, urdf: Option<&str>) -> Result<Player<'a>, LiveError> {
         let (host, port) = parse_addr(addr)?;
-        messages.sort_by_key(|m| m.log_time_ns);
-        let range = (messages.first().map_or(0, |m| m.log_time_ns), messages.last().map_or(0, |m| m.log_time_ns));
+        let range = messages.range_ns();
         let clock = Arc::new(Mutex::new(Clock {
             playing: false,
             speed: 1.0,
@@ -449,11 +551,9 @@ impl Player {
         let urdf = urdf.and_then(|urdf| urdf_channel(&ctx, urdf));
         // Every channel of the recording, advertised before playback.
         let mut channels = BTreeMap::new();
-        for m in &messages {
-            if let std::collections::btree_map::Entry::Vacant(e) = channels.entry(m.topic)
-                && let Some(ch) = kokone_channel(&ctx, m.topic)
-            {
-                e.insert(ch);
+        for topic in messages.topics() {
+            if let Some(ch) = kokone_channel(&ctx, topic) {
+                channels.insert(topic, ch);
             }
         }
         Ok(Player { handle: Some(handle), _ctx: ctx, clock, messages, range, addr, urdf, channels })
@@ -473,7 +573,6 @@ impl Player {
     /// holds while paused, and after a seek goes on from the first message at or after the
     /// sought time.
     pub fn run(&mut self, stop: &dyn Fn() -> bool) {
-        let mut next = 0usize;
         let mut last_broadcast = Instant::now();
         let mut urdf_due = true;
         let handle = self.handle.as_ref();
@@ -483,7 +582,7 @@ impl Player {
                 Err(_) => return,
             };
             if let Some(to) = seeked {
-                next = self.messages.partition_point(|m| m.log_time_ns < to);
+                self.messages.seek(to);
                 urdf_due = true;
             }
             if playing
@@ -503,18 +602,12 @@ impl Player {
                 std::thread::sleep(Duration::from_millis(5));
                 continue;
             }
-            while let Some(m) = self.messages.get(next) {
-                if m.log_time_ns > now_ns {
-                    break;
+            while let Some(m) = self.messages.next_due(now_ns) {
+                if let Some(ch) = self.channels.get(&m.topic) {
+                    ch.log_with_meta(&m.data, PartialMetadata { log_time: Some(m.log_time_ns) });
                 }
-                let Some(ch) = self.channels.get(&m.topic) else {
-                    next += 1;
-                    continue;
-                };
-                ch.log_with_meta(&m.data, PartialMetadata { log_time: Some(m.log_time_ns) });
-                next += 1;
             }
-            if next >= self.messages.len()
+            if self.messages.is_done()
                 && let Ok(mut c) = self.clock.lock()
                 && c.playing
             {

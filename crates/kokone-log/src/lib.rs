@@ -20,6 +20,7 @@ pub mod diff;
 mod error;
 pub mod filter;
 pub mod foxglove;
+pub mod indexed;
 pub mod messages;
 pub mod reader;
 pub mod recorder;

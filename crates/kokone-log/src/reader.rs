@@ -447,7 +447,7 @@ pub(crate) fn chunk_content(header: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>
 }
 
 /// Every record of a chunk's content, parsed; `Err` at the first unsound one.
-fn chunk_records(content: &[u8]) -> Result<Vec<Record<'_>>, String> {
+pub(crate) fn chunk_records(content: &[u8]) -> Result<Vec<Record<'_>>, String> {
     let mut out = Vec::new();
     let mut pos = 0;
     while pos < content.len() {

@@ -14,7 +14,11 @@ use kokone_log::Recording;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const CASES_PER_FILE: usize = 500;
+/// Cases per golden: CI's fixed, seeded sample of 100; `bash tools/corruption.sh` runs 500 (the
+/// same seeds per golden: these 100 are their first), or KOKONE_CORRUPTION_CASES.
+fn cases_per_file() -> usize {
+    std::env::var("KOKONE_CORRUPTION_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(100)
+}
 
 /// Each chunk's byte range and the sequence numbers of its messages, by the `mcap` crate.
 fn chunks(bytes: &[u8]) -> Vec<(std::ops::Range<usize>, Vec<u32>)> {
@@ -37,14 +41,14 @@ fn sequences(rec: &Recording) -> Vec<u32> {
 
 #[test]
 fn flipped_bytes_cost_at_most_the_chunk_they_are_in() {
-    let mut rng = ChaCha8Rng::seed_from_u64(15);
-    for (name, bytes) in goldens() {
+    for (n, (name, bytes)) in goldens().into_iter().enumerate() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1500 + n as u64);
         let whole = kokone_log::read(&bytes).unwrap();
         assert!(whole.is_sound(), "{name}");
         let chunks = chunks(&bytes);
         let all = sequences(&whole);
         assert_eq!(all.len(), chunks.iter().map(|c| c.1.len()).sum::<usize>(), "{name}: every message is in a chunk");
-        for case in 0..CASES_PER_FILE {
+        for case in 0..cases_per_file() {
             let mut bad = bytes.clone();
             let at = rng.random_range(0..bad.len());
             bad[at] ^= 1 << rng.random_range(0..8);
@@ -109,10 +113,10 @@ fn flipped_bytes_cost_at_most_the_chunk_they_are_in() {
 
 #[test]
 fn a_truncated_file_keeps_every_chunk_before_the_cut() {
-    let mut rng = ChaCha8Rng::seed_from_u64(16);
-    for (name, bytes) in goldens() {
+    for (n, (name, bytes)) in goldens().into_iter().enumerate() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1600 + n as u64);
         let chunks = chunks(&bytes);
-        for case in 0..CASES_PER_FILE {
+        for case in 0..cases_per_file() {
             let cut = rng.random_range(0..bytes.len());
             let rec = match kokone_log::read(&bytes[..cut]) {
                 Ok(rec) => rec,

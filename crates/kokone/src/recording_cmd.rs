@@ -126,24 +126,57 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         Some(s) => anyhow::bail!("--duration-s {s} must be a non-negative number of seconds"),
         None => None,
     };
-    let rec = io::read_recording(&args.file)?;
-    let messages: Vec<kokone_live::ServedMessage> = rec
-        .messages
+    let bytes = io::map_recording(&args.file)?;
+    let rec = io::read_recording_summary(&args.file, &bytes)?;
+    let mut topics: Vec<kokone_log::Topic> = rec
+        .channels
         .iter()
-        .filter_map(|m| {
-            Some(kokone_live::ServedMessage {
-                topic: m.kokone_topic()?,
-                log_time_ns: m.log_time_ns,
-                data: m.data.clone(),
-            })
-        })
+        .filter(|(id, _)| rec.channel_stats.contains_key(id))
+        .filter_map(|(_, c)| kokone_log::Topic::from_name(&c.topic))
         .collect();
-    if messages.is_empty() {
+    topics.sort_unstable();
+    topics.dedup();
+    let indexed = rec.is_sound().then(|| kokone_log::indexed::IndexedMessages::new(&bytes).ok()).flatten();
+    // Kokone's channels' messages: their count and time range.
+    let kokone_stats: Vec<&kokone_log::reader::ChannelStats> = rec
+        .channels
+        .iter()
+        .filter(|(_, c)| kokone_log::Topic::from_name(&c.topic).is_some())
+        .filter_map(|(id, _)| rec.channel_stats.get(id))
+        .collect();
+    let range = (
+        kokone_stats.iter().map(|s| s.first_ns).min().unwrap_or(0),
+        kokone_stats.iter().map(|s| s.last_ns).max().unwrap_or(0),
+    );
+    // A sound file is served chunk by chunk through its index; a damaged one from memory.
+    let (feed, n): (Box<dyn kokone_live::Feed + '_>, usize) = match indexed {
+        Some(messages) => {
+            let n = kokone_stats.iter().map(|s| usize::try_from(s.messages).unwrap_or(usize::MAX)).sum();
+            (Box::new(kokone_live::Indexed::new(messages, range, topics)), n)
+        }
+        None => {
+            let whole = kokone_log::read(&bytes)
+                .with_context(|| format!("{} is not a readable recording", args.file.display()))?;
+            let messages: Vec<kokone_live::ServedMessage> = whole
+                .messages
+                .iter()
+                .filter_map(|m| {
+                    Some(kokone_live::ServedMessage {
+                        topic: m.kokone_topic()?,
+                        log_time_ns: m.log_time_ns,
+                        data: m.data.clone(),
+                    })
+                })
+                .collect();
+            let n = messages.len();
+            (Box::new(kokone_live::InMemory::new(messages)), n)
+        }
+    };
+    if n == 0 {
         anyhow::bail!("{} holds no Kokone message to serve", args.file.display());
     }
     let urdf = rec.attachments.iter().find(|a| a.name == "robot.urdf").and_then(|a| std::str::from_utf8(&a.data).ok());
-    let n = messages.len();
-    let mut player = kokone_live::Player::start(&args.foxglove, messages, urdf)?;
+    let mut player = kokone_live::Player::start(&args.foxglove, feed, urdf)?;
     io::info(&format!(
         "serving {} ({n} messages) on {}, paused at its start: open it in Foxglove (Open connection → Foxglove WebSocket) and press play; Ctrl-C stops",
         args.file.display(),
