@@ -60,8 +60,9 @@ fn terminate(child: Child, after: Duration, limit: Duration, what: &str) -> Outp
     within(child, limit, what)
 }
 
-/// The peak resident memory (VmHWM, kB) of a command, read from /proc while it runs.
-fn peak_rss_kb(args: &[&str], limit: Duration) -> (Output, u64) {
+/// The peak of a `/proc/PID/status` memory field (kB) of a command, polled while it runs:
+/// `VmHWM` (resident, the kernel's own peak) or `RssAnon` (its own memory, not a mapped file's).
+fn peak_kb(args: &[&str], field: &str, limit: Duration) -> (Output, u64) {
     let mut child = bin().args(args).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
     let status = format!("/proc/{}/status", child.id());
     let started = Instant::now();
@@ -70,7 +71,7 @@ fn peak_rss_kb(args: &[&str], limit: Duration) -> (Output, u64) {
         if let Ok(text) = std::fs::read_to_string(&status)
             && let Some(kb) = text
                 .lines()
-                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .find_map(|l| l.strip_prefix(field)?.strip_prefix(':'))
                 .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
         {
             peak = peak.max(kb);
@@ -79,12 +80,15 @@ fn peak_rss_kb(args: &[&str], limit: Duration) -> (Output, u64) {
             break;
         }
         assert!(started.elapsed() < limit, "kokone {args:?} still ran after {limit:?}");
-        std::thread::sleep(Duration::from_millis(10));
+        std::thread::sleep(Duration::from_millis(5));
     }
     let mut stderr = Vec::new();
     child.stderr.take().unwrap().read_to_end(&mut stderr).unwrap();
-    let out = Output { status: child.wait().unwrap(), stdout: Vec::new(), stderr };
-    (out, peak)
+    (Output { status: child.wait().unwrap(), stdout: Vec::new(), stderr }, peak)
+}
+
+fn peak_rss_kb(args: &[&str], limit: Duration) -> (Output, u64) {
+    peak_kb(args, "VmHWM", limit)
 }
 
 /// A TCP endpoint that accepts every connection and never answers (a hung viewer).
@@ -389,33 +393,6 @@ fn check_memory_is_bounded_by_the_chunks_not_the_records() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// The peak anonymous memory (RssAnon, kB: not the mapped file's pages) of a command, polled
-/// from /proc while it runs.
-fn peak_anon_kb(args: &[&str], limit: Duration) -> (Output, u64) {
-    let mut child = bin().args(args).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-    let status = format!("/proc/{}/status", child.id());
-    let started = Instant::now();
-    let mut peak = 0;
-    loop {
-        if let Ok(text) = std::fs::read_to_string(&status)
-            && let Some(kb) = text
-                .lines()
-                .find_map(|l| l.strip_prefix("RssAnon:"))
-                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
-        {
-            peak = peak.max(kb);
-        }
-        if child.try_wait().unwrap().is_some() {
-            break;
-        }
-        assert!(started.elapsed() < limit, "kokone {args:?} still ran after {limit:?}");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let mut stderr = Vec::new();
-    child.stderr.take().unwrap().read_to_end(&mut stderr).unwrap();
-    (Output { status: child.wait().unwrap(), stdout: Vec::new(), stderr }, peak)
-}
-
 #[test]
 fn inspect_check_and_recover_stream_a_large_recording() {
     let dir = scratch("h2-stream");
@@ -453,7 +430,7 @@ fn inspect_check_and_recover_stream_a_large_recording() {
         ],
     ] {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
-        let (out, kb) = peak_anon_kb(&args, Duration::from_secs(300));
+        let (out, kb) = peak_kb(&args, "RssAnon", Duration::from_secs(300));
         assert_eq!(out.status.code(), Some(0), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
         assert!(kb < 64 * 1024, "kokone {args:?} took {kb} kB of its own memory for a {file_kb} kB file");
     }

@@ -88,21 +88,6 @@ impl<'a> IndexedMessages<'a> {
         })
     }
 
-    /// The topics of the recording's channels.
-    pub fn topics(&self) -> Vec<&str> {
-        let mut t: Vec<&str> = self.channels.values().map(|(topic, _)| topic.as_str()).collect();
-        t.sort_unstable();
-        t.dedup();
-        t
-    }
-
-    /// The first and last message times of the chunk index.
-    pub fn range_ns(&self) -> Option<(u64, u64)> {
-        let start = self.chunks.iter().map(|c| c.message_start_time).min()?;
-        let end = self.chunks.iter().map(|c| c.message_end_time).max()?;
-        Some((start, end))
-    }
-
     /// Goes to the first message at or after `to_ns`.
     pub fn seek(&mut self, to_ns: u64) {
         self.pending.clear();

@@ -6,7 +6,7 @@ use std::io::{Seek, Write};
 use serde::Serialize;
 
 use crate::error::{LogError, mcap_error};
-use crate::reader::{Damage, RecordedMessage, Recording, read_summary, visit_messages};
+use crate::reader::{Damage, RecordedMessage, Recording, visit_messages};
 use crate::recorder::write_options;
 
 /// What a recovery kept and lost.
@@ -76,12 +76,16 @@ pub fn recover<W: Write + Seek>(source: &Recording, out: W) -> Result<(W, Recove
     writer.finish(source, source.messages.len())
 }
 
-/// [`recover`] of a recording's bytes, one message at a time: a [`read_summary`] for the
-/// declarations, then each message as it is read, so memory is bounded by the largest chunk,
-/// not the file. The same output as [`recover`] of [`crate::read`] of the bytes.
-pub fn recover_bytes<W: Write + Seek>(bytes: &[u8], out: W) -> Result<(W, RecoverReport), LogError> {
-    let source = read_summary(bytes)?;
-    let mut writer = Salvage::start(&source, out)?;
+/// [`recover`] of a recording's bytes, one message at a time: `source` is their
+/// [`crate::read_summary`] (the declarations), then each message is written as it is read, so
+/// memory is bounded by the largest chunk, not the file. The same output as [`recover`] of
+/// [`crate::read`] of the bytes.
+pub fn recover_bytes<W: Write + Seek>(
+    bytes: &[u8],
+    source: &Recording,
+    out: W,
+) -> Result<(W, RecoverReport), LogError> {
+    let mut writer = Salvage::start(source, out)?;
     let mut failed = None;
     let mut written = 0usize;
     visit_messages(bytes, &source.channels, &mut |m| {
@@ -95,7 +99,7 @@ pub fn recover_bytes<W: Write + Seek>(bytes: &[u8], out: W) -> Result<(W, Recove
     if let Some(e) = failed {
         return Err(e);
     }
-    writer.finish(&source, written)
+    writer.finish(source, written)
 }
 
 /// A recovered file being written.

@@ -197,7 +197,7 @@ fn the_streaming_readers_agree_with_the_whole_reader() {
                 continue;
             }
             let (a, ra) = kokone_log::recover::recover(&whole, Cursor::new(Vec::new())).unwrap();
-            let (b, rb) = kokone_log::recover::recover_bytes(&bad, Cursor::new(Vec::new())).unwrap();
+            let (b, rb) = kokone_log::recover::recover_bytes(&bad, &lean, Cursor::new(Vec::new())).unwrap();
             assert_eq!(ra, rb, "{name} {k}");
             assert!(a.into_inner() == b.into_inner(), "{name} {k}: the recovered files differ");
         }

@@ -38,22 +38,22 @@ impl std::error::Error for Interrupted {}
 /// Prints `text` on stdout as it is. A closed pipe is [`StdoutClosed`]; a full disk an error.
 pub fn print(text: &str) -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();
-    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
-        Ok(()) => Ok(()),
-        Err(e) if e.kind() == ErrorKind::BrokenPipe => Err(StdoutClosed.into()),
-        Err(e) => Err(anyhow::Error::new(e).context("cannot write to stdout")),
+    out.write_all(text.as_bytes()).and_then(|()| out.flush()).map_err(stdout_error)
+}
+
+/// A failed write to stdout: [`StdoutClosed`] for a closed pipe, else an error that says so.
+pub fn stdout_error(e: std::io::Error) -> anyhow::Error {
+    if e.kind() == ErrorKind::BrokenPipe {
+        StdoutClosed.into()
+    } else {
+        anyhow::Error::new(e).context("cannot write to stdout")
     }
 }
 
 /// Prints lines as they come (buffered): output of any length in bounded memory.
 pub fn print_lines(lines: impl Iterator<Item = String>) -> anyhow::Result<()> {
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
-    let result = lines.into_iter().try_for_each(|line| writeln!(out, "{line}")).and_then(|()| out.flush());
-    match result {
-        Ok(()) => Ok(()),
-        Err(e) if e.kind() == ErrorKind::BrokenPipe => Err(StdoutClosed.into()),
-        Err(e) => Err(anyhow::Error::new(e).context("cannot write to stdout")),
-    }
+    lines.into_iter().try_for_each(|line| writeln!(out, "{line}")).and_then(|()| out.flush()).map_err(stdout_error)
 }
 
 /// Prints a value as pretty JSON and a newline: a command's whole output.
@@ -117,9 +117,6 @@ pub fn open_input(path: &Path, name: &str, limit: u64) -> anyhow::Result<File> {
     File::open(path).with_context(cannot)
 }
 
-/// A recording mapped into memory ([`map_recording`]): its bytes without reading them all.
-pub type Mapped = memmap2::Mmap;
-
 /// Maps the recording `path` (a regular file of at most [`RECORDING_MAX_BYTES`]) read-only:
 /// the readers that go through a file once (`inspect`, `check`, `recover`) then take only the
 /// pages they touch, and memory follows the largest chunk, not the file. An empty file is
@@ -143,7 +140,7 @@ pub fn map_recording(path: &Path) -> anyhow::Result<MappedOrRead> {
 #[derive(Debug)]
 pub enum MappedOrRead {
     /// Mapped.
-    Mapped(Mapped),
+    Mapped(memmap2::Mmap),
     /// Read (an empty file).
     Read(Vec<u8>),
 }
@@ -163,6 +160,12 @@ impl std::ops::Deref for MappedOrRead {
 pub fn read_recording_summary(path: &Path, bytes: &[u8]) -> anyhow::Result<Recording> {
     let rec =
         kokone_log::read_summary(bytes).with_context(|| format!("{} is not a readable recording", path.display()))?;
+    warn_if_damaged(path, &rec);
+    Ok(rec)
+}
+
+/// Says on stderr that a recording is damaged or unfinished, if it is.
+fn warn_if_damaged(path: &Path, rec: &Recording) {
     if let Some(problem) = rec.problem() {
         warn(&format!(
             "{} is damaged or incomplete: {problem}; its {} readable messages are used (`kokone recover` makes a clean copy)",
@@ -170,7 +173,6 @@ pub fn read_recording_summary(path: &Path, bytes: &[u8]) -> anyhow::Result<Recor
             rec.messages_read
         ));
     }
-    Ok(rec)
 }
 
 /// Reads a JSON input as text (UTF-8, a leading byte-order mark dropped).
@@ -186,13 +188,7 @@ pub fn read_text(path: &Path, what: &'static str) -> anyhow::Result<String> {
 pub fn read_recording(path: &Path) -> anyhow::Result<Recording> {
     let bytes = read_input(path, &path.display().to_string(), RECORDING_MAX_BYTES)?;
     let rec = kokone_log::read(&bytes).with_context(|| format!("{} is not a readable recording", path.display()))?;
-    if let Some(problem) = rec.problem() {
-        warn(&format!(
-            "{} is damaged or incomplete: {problem}; its {} readable messages are used (`kokone recover` makes a clean copy)",
-            path.display(),
-            rec.messages.len()
-        ));
-    }
+    warn_if_damaged(path, &rec);
     Ok(rec)
 }
 

@@ -128,31 +128,25 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     };
     let bytes = io::map_recording(&args.file)?;
     let rec = io::read_recording_summary(&args.file, &bytes)?;
-    let mut topics: Vec<kokone_log::Topic> = rec
-        .channels
-        .iter()
-        .filter(|(id, _)| rec.channel_stats.contains_key(id))
-        .filter_map(|(_, c)| kokone_log::Topic::from_name(&c.topic))
-        .collect();
+    // Kokone's channels that hold messages: their topics, counts and time range.
+    let mut topics = Vec::new();
+    let (mut count, mut first, mut last) = (0u64, u64::MAX, 0u64);
+    for (id, c) in &rec.channels {
+        if let (Some(topic), Some(stats)) = (kokone_log::Topic::from_name(&c.topic), rec.channel_stats.get(id)) {
+            topics.push(topic);
+            count += stats.messages;
+            first = first.min(stats.first_ns);
+            last = last.max(stats.last_ns);
+        }
+    }
     topics.sort_unstable();
     topics.dedup();
     let indexed = rec.is_sound().then(|| kokone_log::indexed::IndexedMessages::new(&bytes).ok()).flatten();
-    // Kokone's channels' messages: their count and time range.
-    let kokone_stats: Vec<&kokone_log::reader::ChannelStats> = rec
-        .channels
-        .iter()
-        .filter(|(_, c)| kokone_log::Topic::from_name(&c.topic).is_some())
-        .filter_map(|(id, _)| rec.channel_stats.get(id))
-        .collect();
-    let range = (
-        kokone_stats.iter().map(|s| s.first_ns).min().unwrap_or(0),
-        kokone_stats.iter().map(|s| s.last_ns).max().unwrap_or(0),
-    );
     // A sound file is served chunk by chunk through its index; a damaged one from memory.
     let (feed, n): (Box<dyn kokone_live::Feed + '_>, usize) = match indexed {
         Some(messages) => {
-            let n = kokone_stats.iter().map(|s| usize::try_from(s.messages).unwrap_or(usize::MAX)).sum();
-            (Box::new(kokone_live::Indexed::new(messages, range, topics)), n)
+            let range = (first.min(last), last);
+            (Box::new(kokone_live::Indexed::new(messages, range, topics)), usize::try_from(count).unwrap_or(usize::MAX))
         }
         None => {
             let whole = kokone_log::read(&bytes)
@@ -257,7 +251,7 @@ pub fn recover(args: &RecoverArgs, files: Files) -> anyhow::Result<ExitCode> {
         );
     }
     let file = std::io::BufWriter::new(out.create("recording")?);
-    let (written, report) = kokone_log::recover::recover_bytes(&bytes, file)?;
+    let (written, report) = kokone_log::recover::recover_bytes(&bytes, &rec, file)?;
     written
         .into_inner()
         .map_err(|e| e.into_error())

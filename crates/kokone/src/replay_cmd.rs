@@ -140,7 +140,8 @@ pub fn replay(robot: &Robot, calibration: &Calibration, args: &ReplayArgs, files
             ease_steps: args.send.ease_steps,
         },
     };
-    let mut host = Host { robot, calibration, args, files, output: None, live: None, error: None, dry: None };
+    let mut host =
+        Host { robot, calibration, args, files, output: None, live: None, error: None, dry: None, out_path: None };
     let report = kokone_pipeline::replaying::replay(&request, &mut host);
     let report = match (report, host.error.take()) {
         (Err(_), Some(e)) => return Err(e),
@@ -170,6 +171,8 @@ struct Host<'a> {
     error: Option<anyhow::Error>,
     /// A dry run's stdout.
     dry: Option<std::io::BufWriter<std::io::Stdout>>,
+    /// The new recording's path, once named.
+    out_path: Option<PathBuf>,
 }
 
 impl Host<'_> {
@@ -180,9 +183,14 @@ impl Host<'_> {
         PipelineError::Host { what }
     }
 
-    fn out_path(&self) -> PathBuf {
-        let what = if self.args.from.is_some() { "rerun" } else { "replay" };
-        self.args.out.out.clone().unwrap_or_else(|| recording_file::derived_path(&self.args.file, what))
+    /// The recording's path, named once (a default name carries the time it is made).
+    fn out_path(&mut self) -> PathBuf {
+        let (args, what) = (self.args, if self.args.from.is_some() { "rerun" } else { "replay" });
+        self.out_path
+            .get_or_insert_with(|| {
+                args.out.out.clone().unwrap_or_else(|| recording_file::derived_path(&args.file, what))
+            })
+            .clone()
     }
 
     fn open_outputs(
@@ -231,7 +239,7 @@ impl Host<'_> {
         report: ReplayReport<std::io::BufWriter<std::fs::File>, Box<dyn Port>>,
     ) -> anyhow::Result<ExitCode> {
         if let Some(dry) = self.dry.take() {
-            dry.into_inner().map_err(|e| e.into_error()).map_err(stdout_error)?;
+            dry.into_inner().map_err(|e| e.into_error()).map_err(io::stdout_error)?;
         }
         let out_path = self.out_path();
         if let Some(out) = report.out {
@@ -271,14 +279,6 @@ impl Host<'_> {
     }
 }
 
-fn stdout_error(e: std::io::Error) -> anyhow::Error {
-    if e.kind() == std::io::ErrorKind::BrokenPipe {
-        io::StdoutClosed.into()
-    } else {
-        anyhow::Error::new(e).context("cannot write to stdout")
-    }
-}
-
 impl ReplayHost for Host<'_> {
     type Out = std::io::BufWriter<std::fs::File>;
     type Port = Box<dyn Port>;
@@ -287,7 +287,7 @@ impl ReplayHost for Host<'_> {
         let out = self.dry.get_or_insert_with(|| std::io::BufWriter::new(std::io::stdout()));
         match writeln!(out, "{line}") {
             Ok(()) => Ok(()),
-            Err(e) => Err(self.failed(stdout_error(e))),
+            Err(e) => Err(self.failed(io::stdout_error(e))),
         }
     }
 
