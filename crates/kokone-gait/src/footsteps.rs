@@ -73,6 +73,9 @@ pub struct Footstep {
     pub side: Side,
     /// Where its sole centre is on the floor, m (x forward, y left).
     pub position_m: [f64; 2],
+    /// Its heading about the vertical through the sole centre, rad (0 along +x; a straight
+    /// walk's are all 0).
+    pub yaw_rad: f64,
     /// When it is down from, s (0 for the starting feet).
     pub down_from_s: f64,
 }
@@ -98,8 +101,8 @@ pub fn plan_footsteps(request: &FootstepRequest) -> Result<(Vec<Footstep>, f64),
     let y = |side: Side| if side == Side::Right { -half } else { half };
     let length = request.step_length_m();
     let mut steps = vec![
-        Footstep { index: 0, side: Side::Right, position_m: [0.0, y(Side::Right)], down_from_s: 0.0 },
-        Footstep { index: 0, side: Side::Left, position_m: [0.0, y(Side::Left)], down_from_s: 0.0 },
+        Footstep { index: 0, side: Side::Right, position_m: [0.0, y(Side::Right)], yaw_rad: 0.0, down_from_s: 0.0 },
+        Footstep { index: 0, side: Side::Left, position_m: [0.0, y(Side::Left)], yaw_rad: 0.0, down_from_s: 0.0 },
     ];
     let mut x = [0.0, 0.0]; // right, left
     for k in 1..=request.steps {
@@ -115,7 +118,7 @@ pub fn plan_footsteps(request: &FootstepRequest) -> Result<(Vec<Footstep>, f64),
             other + length
         };
         let down = STANDING_S + request.step_time_s * f64::from(k);
-        steps.push(Footstep { index: k, side, position_m: [x[i], y(side)], down_from_s: down });
+        steps.push(Footstep { index: k, side, position_m: [x[i], y(side)], yaw_rad: 0.0, down_from_s: down });
     }
     let total = 2.0 * STANDING_S + request.step_time_s * f64::from(request.steps);
     Ok((steps, total))

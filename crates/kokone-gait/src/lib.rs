@@ -21,6 +21,7 @@ pub mod clearance;
 pub mod footsteps;
 pub mod preview;
 pub mod stability;
+pub mod steer;
 pub mod stiffness;
 pub mod targets;
 pub mod walk;

@@ -11,7 +11,7 @@
 
 use kokone_model::frames::Support;
 use kokone_model::{LegJoints, Robot, Side};
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::footsteps::{self, Footstep, FootstepRequest};
@@ -123,17 +123,8 @@ pub fn plan_zmp_walk(robot: &Robot, params: &ZmpWalkParams) -> Result<ZmpWalk, G
     let neutral = [robot.leg(Side::Right).neutral(), robot.leg(Side::Left).neutral()];
     let foot_at = |p: [f64; 3]| footsteps::world_from_foot(robot, p);
     let start_feet = [steps[0].position_m, steps[1].position_m].map(|p| foot_at([p[0], p[1], 0.0]));
-    // The whole robot's centre of mass with the hip at `hip` and the feet at `feet`.
     let assess = |hip: &Isometry3<f64>, feet: &[Isometry3<f64>; 2], reference: &[LegJoints; 2], index: u32| {
-        let mut joints = [[0.0; 6]; 2];
-        for (k, side) in Side::BOTH.into_iter().enumerate() {
-            joints[k] = robot
-                .leg(side)
-                .ik_nearest(&(hip.inverse() * feet[k]), &reference[k])
-                .map_err(|error| GaitError::Unreachable { pose: index, phase: "zmp".into(), error })?;
-        }
-        let com = hip * Point3::from(robot.centre_of_mass_in_hip(&joints[0], &joints[1]));
-        Ok::<_, GaitError>((joints, com))
+        assess(robot, hip, feet, reference, index)
     };
     // The cart-table height: the robot's centre of mass standing at the walking height.
     let stand_hip = Isometry3::translation(0.0, 0.0, params.hip_height_m);
@@ -170,18 +161,16 @@ pub fn plan_zmp_walk(robot: &Robot, params: &ZmpWalkParams) -> Result<ZmpWalk, G
             [false, false] => return Err(GaitError::NoSupport { pose: index, phase: format!("zmp/tick-{k}") }),
         };
         let com_target = Vector3::new(x[k].com_m, y[k].com_m, stand_com.z);
-        // The hip such that the robot's centre of mass is the cart's (x, y): a few fixed-point
-        // steps, each moving the hip by the remaining gap.
-        let mut hip = Isometry3::translation(com_target.x + offset.x, com_target.y + offset.y, params.hip_height_m);
-        let (mut joints, mut com) = assess(&hip, &feet, &previous, index)?;
-        for _ in 0..4 {
-            let gap = com_target - com.coords;
-            if gap.x.hypot(gap.y) < 1e-7 {
-                break;
-            }
-            hip.translation.vector += Vector3::new(gap.x, gap.y, 0.0);
-            (joints, com) = assess(&hip, &feet, &joints, index)?;
-        }
+        let (hip, joints, com) = place_hip(
+            robot,
+            params.hip_height_m,
+            UnitQuaternion::identity(),
+            com_target,
+            &feet,
+            &previous,
+            offset,
+            index,
+        )?;
         offset = hip.translation.vector - com.coords;
         previous = joints;
         masses.push(
@@ -270,6 +259,56 @@ pub fn plan_zmp_walk(robot: &Robot, params: &ZmpWalkParams) -> Result<ZmpWalk, G
     let lower = PlannedPose { index: 0, phase: "zmp/lower-hip".into(), duration_s: params.lower_s, ..first.clone() };
     poses.insert(0, lower);
     Ok(ZmpWalk { poses, footsteps: steps, ticks, min_multibody_margin_m: min_margin })
+}
+
+/// The legs' joints (closed-form IK, each nearest `reference`) and the whole robot's centre of
+/// mass (world) with the hip at `hip` and the feet at `feet`.
+pub(crate) fn assess(
+    robot: &Robot,
+    hip: &Isometry3<f64>,
+    feet: &[Isometry3<f64>; 2],
+    reference: &[LegJoints; 2],
+    index: u32,
+) -> Result<([LegJoints; 2], Point3<f64>), GaitError> {
+    let mut joints = [[0.0; 6]; 2];
+    for (k, side) in Side::BOTH.into_iter().enumerate() {
+        joints[k] = robot
+            .leg(side)
+            .ik_nearest(&(hip.inverse() * feet[k]), &reference[k])
+            .map_err(|error| GaitError::Unreachable { pose: index, phase: "zmp".into(), error })?;
+    }
+    let com = hip * Point3::from(robot.centre_of_mass_in_hip(&joints[0], &joints[1]));
+    Ok((joints, com))
+}
+
+/// The hip at `hip_height_m`, turned by `rotation`, such that the robot's centre of mass is
+/// `com_target`'s (x, y): a few fixed-point steps from the guess `offset` (the hip's offset from
+/// the centre of mass at the tick before), each moving the hip by the remaining gap.
+#[allow(clippy::too_many_arguments, reason = "the placement's inputs, each named at the call")]
+pub(crate) fn place_hip(
+    robot: &Robot,
+    hip_height_m: f64,
+    rotation: UnitQuaternion<f64>,
+    com_target: Vector3<f64>,
+    feet: &[Isometry3<f64>; 2],
+    reference: &[LegJoints; 2],
+    offset: Vector3<f64>,
+    index: u32,
+) -> Result<(Isometry3<f64>, [LegJoints; 2], Point3<f64>), GaitError> {
+    let mut hip = Isometry3::from_parts(
+        Translation3::new(com_target.x + offset.x, com_target.y + offset.y, hip_height_m),
+        rotation,
+    );
+    let (mut joints, mut com) = assess(robot, &hip, feet, reference, index)?;
+    for _ in 0..4 {
+        let gap = com_target - com.coords;
+        if gap.x.hypot(gap.y) < 1e-7 {
+            break;
+        }
+        hip.translation.vector += Vector3::new(gap.x, gap.y, 0.0);
+        (joints, com) = assess(robot, &hip, feet, &joints, index)?;
+    }
+    Ok((hip, joints, com))
 }
 
 #[cfg(test)]

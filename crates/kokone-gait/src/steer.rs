@@ -1,0 +1,965 @@
+//! Walking where the user steers: the dynamic walk driven by a velocity command (forward,
+//! sideways, turning: `vx`, `vy`, `ωz` in the hip's frame, as ROS's `cmd_vel` and the ROBOTIS
+//! OP3 walking module take it), planned one control tick at a time so that a command that
+//! changes during the walk re-plans from the next step.
+//!
+//! [`Steer`] is a pure state machine: each [`Steer::tick`] takes the latest command (or none,
+//! "as before") and gives the tick's [`PlannedPose`] and [`ZmpTick`], and the footstep it put
+//! down, if any. The footsteps: at the start of each step the swinging foot's target is placed
+//! from the standing foot by the command held for a step (`vx·T` ahead; sideways and turning
+//! only by the foot on the side the robot moves to, `2·vy·T` and `2·ωz·T`, the other foot
+//! closing up beside it, so the feet never cross), widened until the soles keep
+//! [`MIN_FOOT_GAP_M`] apart seen from above through the whole swing. The ZMP reference is the
+//! standing sole's centre (moving there during each double support) and the preview controller
+//! looks [`ZmpWalkParams::preview_s`] ahead over the footsteps the command would give if it
+//! held: when it changes, the steps not yet begun are planned again and the centre of mass, a
+//! continuous state, follows the new reference without a jolt.
+//!
+//! The command is first limited ([`SteerLimits`]: each speed, their sum as shares of their
+//! limits, and the rise of each per step); a limited command is reported so the caller can say
+//! so. A zero command (after the watchdog of a live source, say) brings the feet together beside
+//! each other and the robot stands; a command while standing starts the first step
+//! [`SteerLimits::start_delay_s`] later, so that the preview sees it coming.
+
+use kokone_model::frames::Support;
+use kokone_model::{LegJoints, Robot, Side};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::clearance::gap_m;
+use crate::footsteps::{Footstep, swing_foot};
+use crate::preview::{self, PreviewGains, PreviewParams};
+use crate::stability::{signed_margin, support_polygon};
+use crate::walk::MIN_FOOT_GAP_M;
+use crate::{GaitError, PlannedPose, Stability, ZmpTick, ZmpWalkParams};
+
+const GRAVITY_M_S2: f64 = 9.81;
+
+/// Below this every component of a command is still (m/s, rad/s).
+const STILL: f64 = 1e-9;
+
+/// How far a footstep may be widened to keep the soles apart, m.
+const MAX_WIDENING_M: f64 = 0.03;
+
+/// One velocity command: what was asked, from when (held until the next).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VelocityCommand {
+    /// From when, seconds since the walk's start (after the hip is lowered).
+    pub t_s: f64,
+    /// Forward speed, m/s (negative: backward), in the hip's frame.
+    pub vx_m_s: f64,
+    /// Sideways speed, m/s (positive: to the left).
+    pub vy_m_s: f64,
+    /// Turning rate about the vertical, rad/s (positive: to the left).
+    pub wz_rad_s: f64,
+}
+
+impl VelocityCommand {
+    /// Standing still from `t_s`.
+    pub fn stop(t_s: f64) -> Self {
+        VelocityCommand { t_s, vx_m_s: 0.0, vy_m_s: 0.0, wz_rad_s: 0.0 }
+    }
+
+    fn velocity(&self) -> [f64; 3] {
+        [self.vx_m_s, self.vy_m_s, self.wz_rad_s]
+    }
+
+    /// Refuses values that have no meaning (limits are applied later, by clamping).
+    pub fn validate(&self) -> Result<(), GaitError> {
+        let check = GaitError::check_parameter;
+        check("t_s", self.t_s, self.t_s.is_finite() && self.t_s >= 0.0, "a time of at least 0 s")?;
+        check("vx_m_s", self.vx_m_s, self.vx_m_s.is_finite(), "a finite speed")?;
+        check("vy_m_s", self.vy_m_s, self.vy_m_s.is_finite(), "a finite speed")?;
+        check("wz_rad_s", self.wz_rad_s, self.wz_rad_s.is_finite(), "a finite turning rate")
+    }
+}
+
+/// Checks a command script: every command meaningful, their times in order.
+pub fn validate_commands(commands: &[VelocityCommand]) -> Result<(), GaitError> {
+    for c in commands {
+        c.validate()?;
+    }
+    for pair in commands.windows(2) {
+        GaitError::check_parameter("t_s", pair[1].t_s, pair[1].t_s >= pair[0].t_s, "times that do not go back")?;
+    }
+    Ok(())
+}
+
+/// The limits a command is clamped to (in a file, every field has a default).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SteerLimits {
+    /// Fastest forward, m/s.
+    pub max_forward_m_s: f64,
+    /// Fastest backward, m/s.
+    pub max_backward_m_s: f64,
+    /// Fastest sideways, either way, m/s.
+    pub max_sideways_m_s: f64,
+    /// Fastest turn, either way, rad/s.
+    pub max_turn_rad_s: f64,
+    /// The most the forward or sideways speed may rise, m/s².
+    pub max_acceleration_m_s2: f64,
+    /// The most the turning rate may rise, rad/s².
+    pub max_turn_acceleration_rad_s2: f64,
+    /// From a command to the first step when standing, s.
+    pub start_delay_s: f64,
+}
+
+impl Default for SteerLimits {
+    /// Measured (BENCHMARKS.md, "Steering"): 5 cm/s forward (the dynamic walk's), 3 cm/s
+    /// backward, 2.5 cm/s sideways, 20°/s turning; speeds rise by at most 0.1 m/s² and
+    /// 0.6 rad/s² (3 cm/s and 10°/s a 0.3 s step; they fall at once); the first step 0.5 s after
+    /// the first command.
+    fn default() -> Self {
+        SteerLimits {
+            max_forward_m_s: 0.05,
+            max_backward_m_s: 0.03,
+            max_sideways_m_s: 0.025,
+            max_turn_rad_s: 20f64.to_radians(),
+            max_acceleration_m_s2: 0.1,
+            max_turn_acceleration_rad_s2: 0.6,
+            start_delay_s: 0.5,
+        }
+    }
+}
+
+impl SteerLimits {
+    /// Refuses limits that have no meaning.
+    pub fn validate(&self) -> Result<(), GaitError> {
+        let check = GaitError::check_parameter;
+        let speed = |v: f64| v.is_finite() && v > 0.0 && v <= 1.0;
+        check("max_forward_m_s", self.max_forward_m_s, speed(self.max_forward_m_s), "a speed in (0, 1] m/s")?;
+        check("max_backward_m_s", self.max_backward_m_s, speed(self.max_backward_m_s), "a speed in (0, 1] m/s")?;
+        check("max_sideways_m_s", self.max_sideways_m_s, speed(self.max_sideways_m_s), "a speed in (0, 1] m/s")?;
+        check(
+            "max_turn_rad_s",
+            self.max_turn_rad_s,
+            self.max_turn_rad_s.is_finite() && self.max_turn_rad_s > 0.0 && self.max_turn_rad_s <= 2.0,
+            "a rate in (0, 2] rad/s",
+        )?;
+        let rise = |v: f64| v.is_finite() && v > 0.0 && v <= 100.0;
+        check(
+            "max_acceleration_m_s2",
+            self.max_acceleration_m_s2,
+            rise(self.max_acceleration_m_s2),
+            "an acceleration in (0, 100] m/s²",
+        )?;
+        check(
+            "max_turn_acceleration_rad_s2",
+            self.max_turn_acceleration_rad_s2,
+            rise(self.max_turn_acceleration_rad_s2),
+            "an acceleration in (0, 100] rad/s²",
+        )?;
+        check("start_delay_s", self.start_delay_s, (0.0..=10.0).contains(&self.start_delay_s), "0 to 10 s")
+    }
+
+    /// The command within the limits: each speed clamped, then all three scaled down together
+    /// if the sum of their shares of their limits is above 1 (a turn while walking at full
+    /// speed asks more of a leg than either alone). Non-finite components are 0.
+    pub fn clamp(&self, velocity: [f64; 3]) -> [f64; 3] {
+        let finite = velocity.map(|v| if v.is_finite() { v } else { 0.0 });
+        let vx = finite[0].clamp(-self.max_backward_m_s, self.max_forward_m_s);
+        let vy = finite[1].clamp(-self.max_sideways_m_s, self.max_sideways_m_s);
+        let wz = finite[2].clamp(-self.max_turn_rad_s, self.max_turn_rad_s);
+        let vx_limit = if vx >= 0.0 { self.max_forward_m_s } else { self.max_backward_m_s };
+        let share = vx.abs() / vx_limit + vy.abs() / self.max_sideways_m_s + wz.abs() / self.max_turn_rad_s;
+        if share > 1.0 { [vx / share, vy / share, wz / share] } else { [vx, vy, wz] }
+    }
+}
+
+/// A place on the floor: a sole centre (or the point between the feet) and a heading.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Place {
+    /// x, y, m (world).
+    pub position_m: [f64; 2],
+    /// Heading about the vertical, rad (0: facing +x).
+    pub yaw_rad: f64,
+}
+
+impl Place {
+    /// `self` then `d` (x, y, yaw) in `self`'s frame.
+    fn then(&self, d: [f64; 3]) -> Place {
+        let (s, c) = self.yaw_rad.sin_cos();
+        Place {
+            position_m: [self.position_m[0] + c * d[0] - s * d[1], self.position_m[1] + s * d[0] + c * d[1]],
+            yaw_rad: self.yaw_rad + d[2],
+        }
+    }
+
+    /// The sole's corners on the floor for a sole centred here.
+    fn sole(&self, robot: &Robot) -> [[f64; 2]; 4] {
+        let foot = &robot.description().foot;
+        let (hx, hy) = (foot.length_m / 2.0, foot.width_m / 2.0);
+        let (s, c) = self.yaw_rad.sin_cos();
+        [(hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy)]
+            .map(|(dx, dy)| [self.position_m[0] + c * dx - s * dy, self.position_m[1] + s * dx + c * dy])
+    }
+}
+
+/// The foot frame whose sole centre is at `sole_centre_m` (z: its height above the floor),
+/// level, turned `yaw_rad` about the vertical through the sole centre.
+pub fn world_from_foot_turned(robot: &Robot, sole_centre_m: [f64; 3], yaw_rad: f64) -> Isometry3<f64> {
+    let sole = robot.description().foot.sole_centre_in_foot_m;
+    Isometry3::from_parts(Translation3::new(sole_centre_m[0], sole_centre_m[1], sole_centre_m[2]), yaw(yaw_rad))
+        * Isometry3::translation(-sole[0], -sole[1], 0.0)
+}
+
+fn yaw(angle_rad: f64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle_rad)
+}
+
+/// The angle half way from `a` to `b` the short way.
+fn mid_angle(a: f64, b: f64) -> f64 {
+    a + wrap(b - a) / 2.0
+}
+
+fn wrap(angle: f64) -> f64 {
+    (angle + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+fn index(side: Side) -> usize {
+    usize::from(side == Side::Left)
+}
+
+fn other(side: Side) -> Side {
+    if side == Side::Right { Side::Left } else { Side::Right }
+}
+
+/// +1 for the left foot, −1 for the right.
+fn sign(side: Side) -> f64 {
+    if side == Side::Left { 1.0 } else { -1.0 }
+}
+
+fn lerp(a: [f64; 2], b: [f64; 2], u: f64) -> [f64; 2] {
+    [a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])]
+}
+
+/// A step under way.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Step {
+    side: Side,
+    from: Place,
+    to: Place,
+    /// Its first tick.
+    start: u64,
+    /// The ZMP reference when it began (it moves from there onto the standing sole).
+    zmp_from_m: [f64; 2],
+    /// Whether it put the feet side by side (nothing asked).
+    closing: bool,
+}
+
+/// What the footsteps do, tick by tick, without the body: cloned to look ahead.
+#[derive(Debug, Clone, PartialEq)]
+struct Gait {
+    /// Where each foot stands (right, left); a swinging foot's is where it left.
+    feet: [Place; 2],
+    /// The point between the feet, and their heading, at the latest footstep, were the feet
+    /// side by side at the nominal width.
+    centre: Place,
+    step: Option<Step>,
+    /// The speeds the steps are placed by (the command after the per-step rise limit).
+    velocity: [f64; 3],
+    /// The foot that swings next.
+    next_side: Side,
+    /// Standing: not stepping, the feet side by side.
+    standing: bool,
+    /// When standing: the tick the first step starts, once asked for.
+    start_at: Option<u64>,
+    /// When standing: the reference's way from the last standing sole to the mid-point.
+    settle: Option<(u64, [f64; 2])>,
+    /// The last step's end put the feet side by side.
+    together: bool,
+    steps: u32,
+}
+
+/// The tick's geometry from [`Gait::advance`].
+#[derive(Debug, Clone, Copy)]
+struct GaitTick {
+    zmp_m: [f64; 2],
+    /// Feet: sole centre (x, y, z) and yaw.
+    feet: [([f64; 3], f64); 2],
+    support: Support,
+    /// A footstep put down at this tick (its target, as it begins).
+    begun: Option<Step>,
+}
+
+/// Step timing in ticks.
+#[derive(Debug, Clone, Copy)]
+struct Timing {
+    step: u64,
+    double: u64,
+    delay: u64,
+    width_m: f64,
+    lift_m: f64,
+    step_s: f64,
+}
+
+impl Gait {
+    fn mid_point(&self) -> [f64; 2] {
+        lerp(self.feet[0].position_m, self.feet[1].position_m, 0.5)
+    }
+
+    /// The next tick (`k`) of the footsteps under the command `wanted` (already clamped).
+    fn advance(&mut self, k: u64, wanted: [f64; 3], robot: &Robot, limits: &SteerLimits, timing: &Timing) -> GaitTick {
+        let still = |v: [f64; 3]| v.iter().all(|c| c.abs() <= STILL);
+        // A step whose time is up lands.
+        if let Some(s) = self.step
+            && k >= s.start + timing.step
+        {
+            self.feet[index(s.side)] = s.to;
+            self.together = s.closing;
+            self.step = None;
+            self.next_side = other(s.side);
+        }
+        let mut begun = None;
+        if self.step.is_none() {
+            if self.standing {
+                if still(wanted) {
+                    self.start_at = None;
+                } else if self.start_at.is_none() {
+                    self.start_at = Some(k + timing.delay);
+                }
+                if self.start_at.is_some_and(|at| k >= at) {
+                    self.standing = false;
+                    self.start_at = None;
+                    // The first step: led by the foot on the side the robot goes to (turning,
+                    // then sideways), the right one for straight ahead or back, as the
+                    // straight walk.
+                    let lead = if wanted[2].abs() > STILL { wanted[2] } else { wanted[1] };
+                    self.next_side = if lead > STILL { Side::Left } else { Side::Right };
+                    self.velocity = [0.0; 3];
+                    self.ramp(wanted, limits, timing);
+                    let zmp_from = self.reference(k, timing);
+                    begun = Some(self.begin(k, zmp_from, true, robot, timing));
+                }
+            } else {
+                self.ramp(wanted, limits, timing);
+                if still(self.velocity) && self.together {
+                    self.standing = true;
+                    let from = self.feet[index(other(self.next_side))].position_m;
+                    self.settle = Some((k, from));
+                } else {
+                    let zmp_from = self.feet[index(other(self.next_side))].position_m;
+                    begun = Some(self.begin(k, zmp_from, false, robot, timing));
+                }
+            }
+        }
+        let zmp_m = self.reference(k, timing);
+        let mut feet =
+            [0, 1].map(|i| ([self.feet[i].position_m[0], self.feet[i].position_m[1], 0.0], self.feet[i].yaw_rad));
+        let mut support = Support::Double;
+        if let Some(s) = self.step {
+            let local = k - s.start;
+            if local >= timing.double {
+                let tau = (local - timing.double) as f64 / (timing.step - timing.double) as f64;
+                let p = swing_foot(s.from.position_m, s.to.position_m, timing.lift_m, tau);
+                let u = smooth(tau);
+                let yaw_rad = s.from.yaw_rad + u * wrap(s.to.yaw_rad - s.from.yaw_rad);
+                // Off the floor once it has left; on it again as it lands.
+                feet[index(s.side)] = (p, yaw_rad);
+                if tau > 0.0 && tau < 1.0 {
+                    support = if s.side == Side::Right { Support::Left } else { Support::Right };
+                }
+            }
+        }
+        GaitTick { zmp_m, feet, support, begun }
+    }
+
+    /// The speeds for the next step: each moves towards `wanted` by at most the step's rise
+    /// (a fall in speed, towards 0, is taken at once).
+    fn ramp(&mut self, wanted: [f64; 3], limits: &SteerLimits, timing: &Timing) {
+        let rise = [
+            limits.max_acceleration_m_s2 * timing.step_s,
+            limits.max_acceleration_m_s2 * timing.step_s,
+            limits.max_turn_acceleration_rad_s2 * timing.step_s,
+        ];
+        for i in 0..3 {
+            let (now, want) = (self.velocity[i], wanted[i]);
+            self.velocity[i] = if want.abs() <= now.abs() && want * now >= 0.0 {
+                want
+            } else if want * now < 0.0 {
+                // Reversing: through 0 first.
+                0.0f64.clamp(-rise[i], rise[i])
+            } else {
+                now + (want - now).clamp(-rise[i], rise[i])
+            };
+        }
+    }
+
+    /// Begins the next step at tick `k`: where the swinging foot goes, from the standing one.
+    fn begin(&mut self, k: u64, zmp_from_m: [f64; 2], first: bool, robot: &Robot, timing: &Timing) -> Step {
+        let side = self.next_side;
+        let standing = self.feet[index(other(side))];
+        let s = sign(side);
+        let t = timing.step_s;
+        let v = self.velocity;
+        let dx = if first { v[0] * t / 2.0 } else { v[0] * t };
+        // Sideways and turning only by the leading foot; the other closes up.
+        let dy = if v[1] * s > 0.0 { 2.0 * v[1] * t } else { 0.0 };
+        let dyaw = if v[2] * s > 0.0 { 2.0 * v[2] * t } else { 0.0 };
+        // The walk's centre line moves on; the foot goes beside it (a widened footstep does not
+        // move the line, so widening never adds up).
+        let goal = self.centre.then([dx, dy, dyaw]);
+        self.centre = goal;
+        let closing = v.iter().all(|c| c.abs() <= STILL);
+        let from = self.feet[index(side)];
+        // Widen until the soles keep apart through the whole swing.
+        let mut to = goal.then([0.0, s * timing.width_m / 2.0, 0.0]);
+        let mut widened = 0.0;
+        while widened < MAX_WIDENING_M && min_swing_gap_m(robot, &standing, &from, &to) < MIN_FOOT_GAP_M {
+            widened += 0.001;
+            to = goal.then([0.0, s * (timing.width_m / 2.0 + widened), 0.0]);
+        }
+        let step = Step { side, from, to, start: k, zmp_from_m, closing: closing && widened == 0.0 };
+        self.step = Some(step);
+        self.steps += 1;
+        step
+    }
+
+    /// The reference ZMP at tick `k`.
+    fn reference(&self, k: u64, timing: &Timing) -> [f64; 2] {
+        match self.step {
+            Some(s) => {
+                let target = self.feet[index(other(s.side))].position_m;
+                let local = k.saturating_sub(s.start);
+                if local < timing.double {
+                    lerp(s.zmp_from_m, target, local as f64 / timing.double as f64)
+                } else {
+                    target
+                }
+            }
+            None => {
+                let mid = self.mid_point();
+                match self.settle {
+                    Some((at, from)) if k < at + timing.double => {
+                        lerp(from, mid, (k - at) as f64 / timing.double as f64)
+                    }
+                    _ => mid,
+                }
+            }
+        }
+    }
+}
+
+fn smooth(tau: f64) -> f64 {
+    let t = tau.clamp(0.0, 1.0);
+    t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+}
+
+/// The smallest gap between the standing sole and the swinging one along its swing (from
+/// above), sampled.
+fn min_swing_gap_m(robot: &Robot, standing: &Place, from: &Place, to: &Place) -> f64 {
+    let fixed = standing.sole(robot);
+    (0..=16)
+        .map(|i| {
+            let u = smooth(f64::from(i) / 16.0);
+            let p = Place {
+                position_m: lerp(from.position_m, to.position_m, u),
+                yaw_rad: from.yaw_rad + u * wrap(to.yaw_rad - from.yaw_rad),
+            };
+            gap_m(&fixed, &p.sole(robot))
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// One tick of a steered walk.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SteerTick {
+    /// The pose to send.
+    pub pose: PlannedPose,
+    /// Its ZMPs and centres of mass (the multibody ZMP from the accelerations of the last
+    /// three ticks: a live walk does not know the next one).
+    pub zmp: ZmpTick,
+    /// The footstep planned at this tick (a step begins), if any.
+    pub footstep: Option<Footstep>,
+    /// The speeds the footsteps are placed by (x, y m/s; z rad/s): the command after its
+    /// limits and the per-step rise.
+    pub velocity: [f64; 3],
+}
+
+/// The dynamic walk, steered: see the module's documentation.
+#[derive(Debug, Clone)]
+pub struct Steer<'r> {
+    robot: &'r Robot,
+    params: ZmpWalkParams,
+    limits: SteerLimits,
+    timing: Timing,
+    gains: PreviewGains,
+    com_height_m: f64,
+    gait: Gait,
+    /// The latest command, limited.
+    wanted: [f64; 3],
+    /// The next tick.
+    k: u64,
+    /// The cart's state per axis (x, y): position, speed, acceleration; and the summed error.
+    cart: [Vector3<f64>; 2],
+    error_sum: [f64; 2],
+    joints: [LegJoints; 2],
+    /// The hip's offset from the robot's centre of mass (the next placement's first guess).
+    offset: Vector3<f64>,
+    /// The last two ticks' masses (world), for the multibody ZMP.
+    masses: Vec<Vec<(Point3<f64>, f64)>>,
+    footsteps: Vec<Footstep>,
+    lower: PlannedPose,
+}
+
+impl<'r> Steer<'r> {
+    /// A steered walk of `robot` by the dynamic walk's `params` (its footsteps' width, step
+    /// time and double-support share; the speed and step count are the command's) within
+    /// `limits`, standing at the origin facing +x.
+    pub fn new(robot: &'r Robot, params: &ZmpWalkParams, limits: &SteerLimits) -> Result<Self, GaitError> {
+        params.validate()?;
+        limits.validate()?;
+        let f = &params.footsteps;
+        let step = (f.step_time_s / params.period_s).round();
+        GaitError::check_parameter(
+            "step_time_s",
+            f.step_time_s,
+            step >= 4.0 && (step * params.period_s - f.step_time_s).abs() < 1e-9,
+            "a whole number of control periods, at least 4",
+        )?;
+        let double = (f.double_support_fraction * step).round().clamp(1.0, step - 2.0);
+        let timing = Timing {
+            step: step as u64,
+            double: double as u64,
+            delay: (limits.start_delay_s / params.period_s).round() as u64,
+            width_m: f.step_width_m,
+            lift_m: params.lift_m,
+            step_s: f.step_time_s,
+        };
+        let half = f.step_width_m / 2.0;
+        let feet = [Place { position_m: [0.0, -half], yaw_rad: 0.0 }, Place { position_m: [0.0, half], yaw_rad: 0.0 }];
+        let neutral = [robot.leg(Side::Right).neutral(), robot.leg(Side::Left).neutral()];
+        let stand_feet = feet.map(|p| world_from_foot_turned(robot, [p.position_m[0], p.position_m[1], 0.0], 0.0));
+        let stand_hip = Isometry3::translation(0.0, 0.0, params.hip_height_m);
+        let (joints, com) = crate::zmp::assess(robot, &stand_hip, &stand_feet, &neutral, 0)?;
+        let gains = preview::preview_gains(&PreviewParams {
+            period_s: params.period_s,
+            com_height_m: com.z,
+            q_e: params.q_e,
+            r: params.r,
+            preview_s: params.preview_s,
+        })?;
+        let gait = Gait {
+            feet,
+            centre: Place { position_m: [0.0, 0.0], yaw_rad: 0.0 },
+            step: None,
+            velocity: [0.0; 3],
+            next_side: Side::Right,
+            standing: true,
+            start_at: None,
+            settle: None,
+            together: true,
+            steps: 0,
+        };
+        let mid = gait.mid_point();
+        let mut steer = Steer {
+            robot,
+            params: *params,
+            limits: *limits,
+            timing,
+            gains,
+            com_height_m: com.z,
+            gait,
+            wanted: [0.0; 3],
+            k: 0,
+            cart: [Vector3::new(mid[0], 0.0, 0.0), Vector3::new(mid[1], 0.0, 0.0)],
+            error_sum: [0.0; 2],
+            joints,
+            offset: stand_hip.translation.vector - com.coords,
+            masses: Vec::new(),
+            footsteps: Vec::new(),
+            lower: PlannedPose {
+                index: 0,
+                phase: String::new(),
+                support: Support::Double,
+                duration_s: 0.0,
+                world_from_hip: stand_hip,
+                world_from_right_foot: stand_feet[0],
+                world_from_left_foot: stand_feet[1],
+                other_joints_rad: Vec::new(),
+                stability: Stability {
+                    com_world_m: [0.0; 3],
+                    support_polygon_m: Vec::new(),
+                    margin_m: 0.0,
+                    joints_rad: joints,
+                },
+            },
+        };
+        let stand = steer.place([mid[0], mid[1]], 0.0, &stand_feet, Support::Double, 0, "steer/lower-hip")?;
+        steer.lower = PlannedPose { duration_s: params.lower_s, ..stand.0 };
+        steer.joints = joints;
+        steer.offset = stand_hip.translation.vector - com.coords;
+        for (i, p) in feet.iter().enumerate() {
+            steer.footsteps.push(Footstep {
+                index: 0,
+                side: if i == 0 { Side::Right } else { Side::Left },
+                position_m: p.position_m,
+                yaw_rad: p.yaw_rad,
+                down_from_s: 0.0,
+            });
+        }
+        Ok(steer)
+    }
+
+    /// The first pose: the hip lowered from the neutral stance to the walking height, standing.
+    pub fn lower_pose(&self) -> &PlannedPose {
+        &self.lower
+    }
+
+    /// The limits.
+    pub fn limits(&self) -> &SteerLimits {
+        &self.limits
+    }
+
+    /// Takes a new command (held until the next): the command as limited, which the caller
+    /// reports if it is not what was asked.
+    pub fn command(&mut self, command: &VelocityCommand) -> [f64; 3] {
+        self.wanted = self.limits.clamp(command.velocity());
+        self.wanted
+    }
+
+    /// The time of the next tick, s since the walk's start.
+    pub fn time_s(&self) -> f64 {
+        self.k as f64 * self.params.period_s
+    }
+
+    /// Standing still with nothing asked: a walk whose commands have ended can stop here.
+    pub fn at_rest(&self) -> bool {
+        self.gait.standing
+            && self.gait.start_at.is_none()
+            && self.wanted.iter().all(|c| c.abs() <= STILL)
+            && self.gait.settle.is_none_or(|(at, _)| self.k >= at + self.timing.double + self.gains.g_d.len() as u64)
+    }
+
+    /// The footsteps so far: the two starting feet, then one per step begun.
+    pub fn footsteps(&self) -> &[Footstep] {
+        &self.footsteps
+    }
+
+    /// The next tick.
+    pub fn tick(&mut self) -> Result<SteerTick, GaitError> {
+        let k = self.k;
+        let (robot, limits, timing) = (self.robot, self.limits, self.timing);
+        let g = self.gait.advance(k, self.wanted, robot, &limits, &timing);
+        // The reference ahead, if the command held.
+        let mut ahead = self.gait.clone();
+        let horizon = self.gains.g_d.len() as u64;
+        let future: Vec<[f64; 2]> =
+            (1..=horizon).map(|j| ahead.advance(k + j, self.wanted, robot, &limits, &timing).zmp_m).collect();
+        let (a, b, c) = self.gains.params.cart_table();
+        let mut samples = [(0.0, 0.0, 0.0); 2];
+        for axis in 0..2 {
+            let x = self.cart[axis];
+            let p = (c * x)[0];
+            samples[axis] = (x[0], x[1], p);
+            self.error_sum[axis] += p - g.zmp_m[axis];
+            let preview: f64 = self.gains.g_d.iter().zip(&future).map(|(gain, r)| gain * r[axis]).sum();
+            let u = -self.gains.g_i * self.error_sum[axis]
+                - (self.gains.g_x[0] * x[0] + self.gains.g_x[1] * x[1] + self.gains.g_x[2] * x[2])
+                - preview;
+            self.cart[axis] = a * x + b * u;
+        }
+        let feet = g.feet.map(|(p, yaw_rad)| world_from_foot_turned(robot, p, yaw_rad));
+        let hip_yaw = mid_angle(g.feet[0].1, g.feet[1].1);
+        let index = u32::try_from(k + 1).unwrap_or(u32::MAX);
+        let phase = match self.gait.step {
+            Some(s) => format!("steer/step-{}-{}", self.gait.steps, s.side),
+            None => "steer/stand".to_string(),
+        };
+        if g.feet.iter().all(|(p, _)| p[2] > 1e-9) {
+            return Err(GaitError::NoSupport { pose: index, phase });
+        }
+        let previous = self.joints;
+        let (pose, com, masses) = self.place([samples[0].0, samples[1].0], hip_yaw, &feet, g.support, index, &phase)?;
+        // Every leg servo within its rated speed from the tick before.
+        let limit_rad_s = robot.description().servo_model.speed_rad_per_s;
+        if k > 0 {
+            for (i, side) in Side::BOTH.into_iter().enumerate() {
+                for (j, spec) in robot.leg(side).joints.iter().enumerate() {
+                    let speed_rad_s = (pose.stability.joints_rad[i][j] - previous[i][j]).abs() / self.params.period_s;
+                    if speed_rad_s > limit_rad_s {
+                        return Err(GaitError::TooFast {
+                            pose: index,
+                            joint: spec.name.clone(),
+                            speed_rad_s,
+                            limit_rad_s,
+                        });
+                    }
+                }
+            }
+        }
+        // The multibody ZMP by the backward difference of the last three ticks.
+        self.masses.push(masses);
+        if self.masses.len() > 3 {
+            self.masses.remove(0);
+        }
+        let period = self.params.period_s;
+        let n = self.masses.len();
+        let (before, mid, now) =
+            (&self.masses[n.saturating_sub(3)], &self.masses[n.saturating_sub(2)], &self.masses[n - 1]);
+        let (mut num_x, mut num_y, mut den) = (0.0, 0.0, 0.0);
+        for i in 0..now.len() {
+            let (p, m) = now[i];
+            let acc = if n >= 3 {
+                (now[i].0.coords - 2.0 * mid[i].0.coords + before[i].0.coords) / (period * period)
+            } else {
+                Vector3::zeros()
+            };
+            let vertical = m * (acc.z + GRAVITY_M_S2);
+            num_x += p.x * vertical - m * p.z * acc.x;
+            num_y += p.y * vertical - m * p.z * acc.y;
+            den += vertical;
+        }
+        let multibody = [num_x / den, num_y / den];
+        let footstep = g.begun.map(|s| {
+            let f = Footstep {
+                index: self.gait.steps,
+                side: s.side,
+                position_m: s.to.position_m,
+                yaw_rad: s.to.yaw_rad,
+                down_from_s: (s.start + timing.step) as f64 * period,
+            };
+            self.footsteps.push(f);
+            f
+        });
+        let zmp = ZmpTick {
+            time_s: k as f64 * period,
+            reference_m: g.zmp_m,
+            cart_m: [samples[0].2, samples[1].2],
+            multibody_m: multibody,
+            multibody_margin_m: signed_margin(&pose.stability.support_polygon_m, multibody),
+            com_m: [samples[0].0, samples[1].0, self.com_height_m],
+            com_velocity_m_s: [samples[0].1, samples[1].1],
+            robot_com_m: [com.x, com.y, com.z],
+            support: g.support,
+        };
+        self.k += 1;
+        Ok(SteerTick { pose, zmp, footstep, velocity: self.gait.velocity })
+    }
+
+    /// The pose with the hip turned `hip_yaw_rad` and placed so that the robot's centre of
+    /// mass is over `com_xy_m`; its centre of mass and masses (world).
+    #[allow(clippy::type_complexity, reason = "a private helper's three results")]
+    fn place(
+        &mut self,
+        com_xy_m: [f64; 2],
+        hip_yaw_rad: f64,
+        feet: &[Isometry3<f64>; 2],
+        support: Support,
+        index: u32,
+        phase: &str,
+    ) -> Result<(PlannedPose, Point3<f64>, Vec<(Point3<f64>, f64)>), GaitError> {
+        let robot = self.robot;
+        let target = Vector3::new(com_xy_m[0], com_xy_m[1], self.com_height_m);
+        let (hip, joints, com) = crate::zmp::place_hip(
+            robot,
+            self.params.hip_height_m,
+            yaw(hip_yaw_rad),
+            target,
+            feet,
+            &self.joints,
+            self.offset,
+            index,
+        )?;
+        self.offset = hip.translation.vector - com.coords;
+        self.joints = joints;
+        let masses: Vec<(Point3<f64>, f64)> =
+            robot.masses_in_hip(&joints[0], &joints[1]).into_iter().map(|(p, m)| (hip * p, m)).collect();
+        let polygon = support_polygon(robot, support, &feet[0], &feet[1]);
+        let margin_m = signed_margin(&polygon, [com.x, com.y]);
+        let other: Vec<(String, f64)> =
+            robot.description().other_joints.iter().map(|j| (j.name.clone(), j.neutral_rad)).collect();
+        let pose = PlannedPose {
+            index,
+            phase: phase.to_string(),
+            support,
+            duration_s: self.params.period_s,
+            world_from_hip: hip,
+            world_from_right_foot: feet[0],
+            world_from_left_foot: feet[1],
+            other_joints_rad: other,
+            stability: Stability {
+                com_world_m: [com.x, com.y, com.z],
+                support_polygon_m: polygon,
+                margin_m,
+                joints_rad: joints,
+            },
+        };
+        Ok((pose, com, masses))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stability::sole_corners;
+
+    /// Walks a command script (each command from its `t_s`) until `end_s`, then until at rest.
+    fn walk(commands: &[VelocityCommand], end_s: f64) -> Vec<SteerTick> {
+        let robot = Box::leak(Box::new(Robot::kokone()));
+        let mut steer = Steer::new(robot, &ZmpWalkParams::default(), &SteerLimits::default()).unwrap();
+        let mut next = 0;
+        let mut ticks = Vec::new();
+        loop {
+            let t = steer.time_s();
+            while next < commands.len() && commands[next].t_s <= t + 1e-9 {
+                steer.command(&commands[next]);
+                next += 1;
+            }
+            if t >= end_s && steer.at_rest() {
+                break;
+            }
+            assert!(t < end_s + 10.0, "never came to rest");
+            ticks.push(steer.tick().unwrap_or_else(|e| panic!("at {t:.2} s: {e}")));
+        }
+        ticks
+    }
+
+    fn cmd(t_s: f64, vx_m_s: f64, vy_m_s: f64, wz_rad_s: f64) -> VelocityCommand {
+        VelocityCommand { t_s, vx_m_s, vy_m_s, wz_rad_s }
+    }
+
+    fn yaw_of(iso: &Isometry3<f64>) -> f64 {
+        iso.rotation.euler_angles().2
+    }
+
+    /// The invariants of every tick: the soles apart from above, a foot down, each foot's yaw
+    /// within the hip yaw joint's reach of the hip's, the multibody ZMP inside the support.
+    fn check(ticks: &[SteerTick]) -> f64 {
+        let robot = Robot::kokone();
+        let mut min_margin = f64::INFINITY;
+        for t in ticks {
+            let p = &t.pose;
+            let gap =
+                gap_m(&sole_corners(&robot, &p.world_from_right_foot), &sole_corners(&robot, &p.world_from_left_foot));
+            assert!(gap >= MIN_FOOT_GAP_M - 1e-9, "pose {} ({}): soles {gap} m apart", p.index, p.phase);
+            let hip = yaw_of(&p.world_from_hip);
+            for foot in [&p.world_from_right_foot, &p.world_from_left_foot] {
+                assert!(wrap(yaw_of(foot) - hip).abs() < 0.3, "pose {}: a foot turned from the hip", p.index);
+            }
+            min_margin = min_margin.min(t.zmp.multibody_margin_m);
+        }
+        min_margin
+    }
+
+    #[test]
+    fn straight_ahead_the_steps_are_the_straight_walks() {
+        let ticks = walk(&[cmd(0.0, 0.05, 0.0, 0.0), cmd(4.0, 0.0, 0.0, 0.0)], 4.0);
+        let steps: Vec<Footstep> = ticks.iter().filter_map(|t| t.footstep).collect();
+        // Speed rises 3 cm/s a step: 1.5 cm/s half a step, then 4.5, then 5 cm/s (1.5 cm steps).
+        assert!((steps[0].position_m[0] - 0.03 * 0.3 / 2.0).abs() < 1e-12, "{:?}", steps[0]);
+        for pair in steps[3..steps.len() - 3].windows(2) {
+            let dx = pair[1].position_m[0] - pair[0].position_m[0];
+            assert!((dx - 0.015).abs() < 1e-9 && pair[1].yaw_rad == 0.0, "{pair:?}");
+            assert!((pair[1].position_m[1].abs() - 0.0225).abs() < 1e-12 && pair[0].side != pair[1].side);
+        }
+        // The last step puts the feet side by side; the walk ends standing between them.
+        let (a, b) = (steps[steps.len() - 1], steps[steps.len() - 2]);
+        assert!((a.position_m[0] - b.position_m[0]).abs() < 1e-12, "{a:?} {b:?}");
+        let end = ticks.last().unwrap();
+        assert!((end.zmp.robot_com_m[0] - a.position_m[0]).abs() < 1e-3, "{:?}", end.zmp);
+        let margin = check(&ticks);
+        assert!(margin > 0.005, "multibody margin {margin}");
+    }
+
+    #[test]
+    fn turning_in_place_at_fifteen_degrees_a_second() {
+        let w = 15f64.to_radians();
+        let ticks = walk(&[cmd(0.0, 0.0, 0.0, w), cmd(6.0, 0.0, 0.0, 0.0)], 6.0);
+        let end = ticks.last().unwrap();
+        let turned = yaw_of(&end.pose.world_from_hip);
+        // Turning from the first step (0.5 s) to the command's end, less a rise of 1.5 steps.
+        assert!(turned > w * 4.5 && turned < w * 6.0, "turned {}°", turned.to_degrees());
+        let hip = end.pose.world_from_hip.translation;
+        assert!(hip.x.hypot(hip.y) < 0.01, "in place: {hip:?}");
+        let margin = check(&ticks);
+        assert!(margin > 0.003, "multibody margin {margin}");
+    }
+
+    #[test]
+    fn sideways_and_backward_the_feet_never_close_in() {
+        for (c, axis, sign) in [
+            (cmd(0.0, 0.0, 0.02, 0.0), 1, 1.0),
+            (cmd(0.0, 0.0, -0.02, 0.0), 1, -1.0),
+            (cmd(0.0, -0.03, 0.0, 0.0), 0, -1.0),
+        ] {
+            let ticks = walk(&[c, VelocityCommand::stop(5.0)], 5.0);
+            let end = ticks.last().unwrap().pose.world_from_hip.translation.vector;
+            let speed = [c.vx_m_s, c.vy_m_s][axis].abs();
+            // 4.5 s of walking less the rise.
+            assert!(end[axis] * sign > speed * 4.0 && end[axis] * sign < speed * 5.0, "{c:?}: {end:?}");
+            let margin = check(&ticks);
+            assert!(margin > 0.003, "{c:?}: multibody margin {margin}");
+        }
+    }
+
+    #[test]
+    fn a_changed_command_replans_without_a_jolt() {
+        // The cart's acceleration from tick to tick: a straight walk's, and one that turns
+        // while walking, then goes sideways, then stops.
+        let jolt = |ticks: &[SteerTick]| {
+            ticks
+                .windows(2)
+                .map(|w| {
+                    let v = |t: &SteerTick| t.zmp.com_velocity_m_s;
+                    (v(&w[1])[0] - v(&w[0])[0]).hypot(v(&w[1])[1] - v(&w[0])[1])
+                })
+                .fold(0.0, f64::max)
+        };
+        let straight = walk(&[cmd(0.0, 0.05, 0.0, 0.0), VelocityCommand::stop(6.0)], 6.0);
+        let changing = walk(
+            &[
+                cmd(0.0, 0.05, 0.0, 0.0),
+                cmd(1.93, 0.03, 0.0, 0.2),
+                cmd(3.51, 0.0, 0.02, 0.0),
+                VelocityCommand::stop(5.07),
+            ],
+            6.0,
+        );
+        let (a, b) = (jolt(&straight), jolt(&changing));
+        assert!(b < 1.5 * a, "speed change a tick: {b} m/s changing vs {a} m/s straight");
+        assert!(check(&changing) > 0.003);
+    }
+
+    #[test]
+    fn commands_beyond_the_limits_are_clamped() {
+        let l = SteerLimits::default();
+        assert_eq!(l.clamp([1.0, 0.0, 0.0]), [0.05, 0.0, 0.0]);
+        assert_eq!(l.clamp([-1.0, 0.0, 0.0]), [-0.03, 0.0, 0.0]);
+        assert_eq!(l.clamp([f64::NAN, 0.0, -9.0]), [0.0, 0.0, -l.max_turn_rad_s]);
+        let both = l.clamp([0.05, 0.0, l.max_turn_rad_s]);
+        assert!((both[0] - 0.025).abs() < 1e-12 && (both[2] - l.max_turn_rad_s / 2.0).abs() < 1e-12, "{both:?}");
+        assert_eq!(l.clamp([0.02, 0.01, 0.0]), [0.02, 0.01, 0.0]);
+        assert!(validate_commands(&[cmd(1.0, 0.0, 0.0, 0.0), cmd(0.5, 0.0, 0.0, 0.0)]).is_err());
+        assert!(validate_commands(&[cmd(0.0, f64::INFINITY, 0.0, 0.0)]).is_err());
+        let bad = SteerLimits { max_turn_rad_s: -1.0, ..l };
+        let robot = Robot::kokone();
+        assert!(
+            Steer::new(&robot, &ZmpWalkParams::default(), &bad).unwrap_err().to_string().contains("max_turn_rad_s")
+        );
+    }
+
+    #[test]
+    fn a_square_closes_on_itself_as_planned() {
+        // 20 cm sides at 4 cm/s, a quarter turn at 15°/s after each (the rise and the
+        // first step's half make each leg a little short, the same each time).
+        let mut commands = Vec::new();
+        let mut t = 0.0;
+        for _ in 0..4 {
+            commands.push(cmd(t, 0.04, 0.0, 0.0));
+            t += 5.0;
+            commands.push(cmd(t, 0.0, 0.0, 15f64.to_radians()));
+            t += 6.0;
+        }
+        commands.push(VelocityCommand::stop(t));
+        let ticks = walk(&commands, t);
+        let end = &ticks.last().unwrap().pose.world_from_hip;
+        let yaw = wrap(yaw_of(end));
+        let d = end.translation.vector;
+        assert!(d.x.hypot(d.y) < 0.1, "the plan ends {:?} from its start", d);
+        assert!(yaw.abs() < 0.35, "and turned {}°", yaw.to_degrees());
+        assert!(check(&ticks) > 0.003);
+    }
+}
