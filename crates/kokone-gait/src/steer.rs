@@ -608,6 +608,11 @@ impl<'r> Steer<'r> {
         &self.lower
     }
 
+    /// The walk's parameters.
+    pub fn params(&self) -> &ZmpWalkParams {
+        &self.params
+    }
+
     /// The limits.
     pub fn limits(&self) -> &SteerLimits {
         &self.limits

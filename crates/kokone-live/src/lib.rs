@@ -44,6 +44,34 @@ pub enum LiveError {
     },
 }
 
+/// The topic a client steers a walk on (`kokone walk --gait zmp --teleop`): a
+/// `geometry_msgs/Twist` as JSON, `{"linear": {"x", "y", "z"}, "angular": {"x", "y", "z"}}`
+/// (m/s, rad/s; x forward, y left, z up), as Foxglove's Teleop panel publishes it.
+pub const TELEOP_TOPIC: &str = "/teleop/cmd_vel";
+
+/// A client's message on [`TELEOP_TOPIC`]: the velocity it asks for (vx, vy m/s; ωz rad/s),
+/// or why it was refused.
+pub type TeleopMessage = Result<[f64; 3], String>;
+
+/// A Twist's JSON as a velocity command: linear x and y, angular z; every component present
+/// and finite. Anything else is refused with the reason.
+pub fn parse_twist(payload: &[u8]) -> TeleopMessage {
+    let value: serde_json::Value = serde_json::from_slice(payload).map_err(|e| format!("not JSON ({e})"))?;
+    let component = |part: &str, axis: &str| -> Result<f64, String> {
+        let v = value
+            .get(part)
+            .and_then(|p| p.get(axis))
+            .ok_or_else(|| format!("no {part}.{axis} (a geometry_msgs/Twist has linear and angular x, y, z)"))?;
+        v.as_f64().filter(|x| x.is_finite()).ok_or_else(|| format!("{part}.{axis} is {v}, not a number"))
+    };
+    for part in ["linear", "angular"] {
+        for axis in ["x", "y", "z"] {
+            component(part, axis)?;
+        }
+    }
+    Ok([component("linear", "x")?, component("linear", "y")?, component("angular", "z")?])
+}
+
 /// The topic the URDF is published on (what Foxglove's URDF layer reads by default).
 pub const ROBOT_DESCRIPTION_TOPIC: &str = "/robot_description";
 
@@ -136,6 +164,8 @@ fn channel_for(ctx: &Arc<Context>, channels: &Mutex<Channels>, topic: Topic) -> 
 /// Counts clients and subscriptions, and sends a subscriber the once-per-session message of the
 /// channel it subscribed to.
 struct Latch {
+    /// Where a steered walk's client commands go.
+    teleop: Option<Mutex<std::sync::mpsc::Sender<TeleopMessage>>>,
     channels: Arc<Mutex<Channels>>,
     clients: Arc<AtomicU64>,
     disconnects: Arc<AtomicU64>,
@@ -143,6 +173,20 @@ struct Latch {
 }
 
 impl ServerListener for Latch {
+    fn on_message_data(&self, _client: Client, channel: &foxglove::websocket::ClientChannel, payload: &[u8]) {
+        let Some(teleop) = &self.teleop else { return };
+        let message = if channel.topic != TELEOP_TOPIC {
+            Err(format!("a message on {}: a client steers on {TELEOP_TOPIC} only", channel.topic))
+        } else if channel.encoding != "json" {
+            Err(format!("a message in {:?}: {TELEOP_TOPIC} takes JSON", channel.encoding))
+        } else {
+            parse_twist(payload)
+        };
+        if let Ok(sender) = teleop.lock() {
+            let _ = sender.send(message);
+        }
+    }
+
     fn on_subscribe(&self, client: Client, channel: ChannelView) {
         self.subscriptions.fetch_add(1, Ordering::Relaxed);
         let latched = self.channels.lock().ok().and_then(|c| c.latched.get(&u64::from(channel.id())).cloned());
@@ -188,6 +232,17 @@ impl LiveServer {
     /// Starts a server on `addr` (`HOST:PORT`; port 0: any free one) that publishes `urdf` on
     /// [`ROBOT_DESCRIPTION_TOPIC`] and whatever the [`LiveServer::tap`] is given.
     pub fn start(addr: &str, urdf: &str) -> Result<LiveServer, LiveError> {
+        Self::start_steered(addr, urdf, None)
+    }
+
+    /// [`LiveServer::start`], and with `teleop` a server that takes clients' messages on
+    /// [`TELEOP_TOPIC`] (the protocol's client publish, JSON) and sends each to `teleop`,
+    /// parsed or refused ([`parse_twist`]).
+    pub fn start_steered(
+        addr: &str,
+        urdf: &str,
+        teleop: Option<std::sync::mpsc::Sender<TeleopMessage>>,
+    ) -> Result<LiveServer, LiveError> {
         let (host, port) = parse_addr(addr)?;
         let ctx = Context::new();
         let channels = Arc::new(Mutex::new(Channels::default()));
@@ -199,14 +254,19 @@ impl LiveServer {
         for topic in Topic::ALL.into_iter().chain(Topic::LATE) {
             channel_for(&ctx, &channels, topic);
         }
+        let steered = teleop.is_some();
         let listener = Arc::new(Latch {
+            teleop: teleop.map(Mutex::new),
             channels: Arc::clone(&channels),
             clients: Arc::clone(&clients),
             disconnects: Arc::clone(&disconnects),
             subscriptions: Arc::clone(&subscriptions),
         });
-        let handle = WebSocketServer::new()
-            .name("kokone")
+        let mut server = WebSocketServer::new().name("kokone");
+        if steered {
+            server = server.capabilities([Capability::ClientPublish]).supported_encodings(["json"]);
+        }
+        let handle = server
             .bind(host, port)
             .context(&ctx)
             .listener(listener)
@@ -631,6 +691,26 @@ impl<'a> Player<'a> {
     pub fn stop(mut self) {
         if let Some(h) = self.handle.take() {
             let _ = h.stop();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_twist;
+
+    #[test]
+    fn a_twist_is_taken_and_anything_else_refused_with_the_reason() {
+        let ok = br#"{"linear":{"x":0.05,"y":-0.01,"z":0},"angular":{"x":0,"y":0,"z":0.3}}"#;
+        assert_eq!(parse_twist(ok), Ok([0.05, -0.01, 0.3]));
+        for (bad, needle) in [
+            (&b"{"[..], "not JSON"),
+            (&br#"{"linear":{"x":1,"y":0,"z":0}}"#[..], "angular.x"),
+            (&br#"{"linear":{"x":"fast","y":0,"z":0},"angular":{"x":0,"y":0,"z":0}}"#[..], "not a number"),
+            (&br#"[1,2,3]"#[..], "linear.x"),
+        ] {
+            let e = parse_twist(bad).unwrap_err();
+            assert!(e.contains(needle), "{e}");
         }
     }
 }

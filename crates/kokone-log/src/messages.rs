@@ -201,10 +201,38 @@ pub struct PlannedFootstep {
     pub side: Side,
     /// Its sole centre on the floor, world frame, m (x forward, y left).
     pub position_m: [f64; 2],
+    /// Its heading about the vertical through the sole centre, rad (absent: 0, along +x, as in
+    /// every straight walk).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub yaw_rad: f64,
     /// The sole's outline on the floor, counter-clockwise, m.
     pub sole_polygon_m: Vec<[f64; 2]>,
     /// When it is down from, seconds from the session start.
     pub down_from_s: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+/// `/cmd/velocity` (`kokone.CmdVelocity`), each velocity command a steered walk took: what was
+/// asked, when, by whom, and what the walk's limits made of it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CmdVelocity {
+    /// From when it holds, seconds since the walk's start (after the hip is lowered).
+    pub t_s: f64,
+    /// Forward speed asked, m/s (negative: backward), hip frame.
+    pub vx_m_s: f64,
+    /// Sideways speed asked, m/s (positive: to the left).
+    pub vy_m_s: f64,
+    /// Turning rate asked, rad/s (positive: to the left).
+    pub wz_rad_s: f64,
+    /// Where it came from: `file`, `keyboard`, `foxglove` (a WebSocket client), `watchdog`
+    /// (a live source fell silent), `end` (the source ended).
+    pub source: String,
+    /// The command within the walk's limits (vx, vy m/s; wz rad/s).
+    pub limited: [f64; 3],
 }
 
 /// `/plan/zmp` (`kokone.PlanZmp`), once per control tick of a dynamic walk: the zero-moment

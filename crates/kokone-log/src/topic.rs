@@ -35,6 +35,7 @@ on_topic! {
     crate::messages::PlanCom => PlanCom,
     crate::messages::ImuReading => SensorsImu,
     crate::messages::BalanceTick => ControlBalance,
+    crate::messages::CmdVelocity => CmdVelocity,
 }
 
 /// Every channel of a recording.
@@ -88,6 +89,8 @@ pub enum Topic {
     TuneTrial,
     /// `/tune/best`, each time a study's best candidate changes (only in study files).
     TuneBest,
+    /// `/cmd/velocity`, each command a steered walk took (only in steered walks).
+    CmdVelocity,
 }
 
 impl Topic {
@@ -136,6 +139,7 @@ impl Topic {
             Topic::ControlBalance => "/control/balance",
             Topic::TuneTrial => "/tune/trial",
             Topic::TuneBest => "/tune/best",
+            Topic::CmdVelocity => "/cmd/velocity",
         }
     }
 
@@ -155,7 +159,7 @@ impl Topic {
     pub const TUNE: [Topic; 2] = [Topic::TuneTrial, Topic::TuneBest];
 
     /// The topics declared when first written.
-    pub const LATE: [Topic; 10] = [
+    pub const LATE: [Topic; 11] = [
         Topic::SimState,
         Topic::SimTf,
         Topic::SimVerdict,
@@ -166,6 +170,7 @@ impl Topic {
         Topic::ControlBalance,
         Topic::TuneTrial,
         Topic::TuneBest,
+        Topic::CmdVelocity,
     ];
 
     /// The topic with this name.
@@ -199,6 +204,7 @@ impl Topic {
             Topic::ControlBalance => "kokone.BalanceTick",
             Topic::TuneTrial => "kokone.TuneTrial",
             Topic::TuneBest => "kokone.TuneBest",
+            Topic::CmdVelocity => "kokone.CmdVelocity",
         }
     }
 
@@ -228,6 +234,7 @@ impl Topic {
             Topic::ControlBalance => "control-balance.schema.json",
             Topic::TuneTrial => "tune-trial.schema.json",
             Topic::TuneBest => "tune-best.schema.json",
+            Topic::CmdVelocity => "cmd-velocity.schema.json",
         }
     }
 
@@ -262,6 +269,7 @@ impl Topic {
             Topic::ControlBalance => schema!("control-balance.schema.json"),
             Topic::TuneTrial => schema!("tune-trial.schema.json"),
             Topic::TuneBest => schema!("tune-best.schema.json"),
+            Topic::CmdVelocity => schema!("cmd-velocity.schema.json"),
         }
     }
 }

@@ -26,6 +26,7 @@ mod present;
 pub mod replay;
 pub mod replaying;
 mod session;
+pub mod steered;
 
 pub use params::{PlanParams, PlanSource, SolverName};
 pub use present::{DynamicWalk, plan_target, robot_messages};
@@ -289,6 +290,9 @@ pub enum PipelineError {
         /// What is wrong.
         problem: String,
     },
+    /// A steered walk's next tick cannot be planned (nothing of it was sent).
+    #[error("the steered walk stopped: {0}")]
+    Plan(kokone_gait::GaitError),
     /// A recorded value is inconsistent.
     #[error("pose {pose_index}: {problem}")]
     Inconsistent {

@@ -22,6 +22,9 @@ pub enum PlanSource {
     Targets,
     /// The dynamic walk (`zmp` holds its parameters), streamed one frame per control tick.
     Zmp,
+    /// The dynamic walk steered by velocity commands (`zmp` and `steer` hold its parameters,
+    /// `/cmd/velocity` the commands), planned a tick at a time, streamed.
+    Steered,
 }
 
 /// The IK solver, by name.
@@ -46,6 +49,9 @@ pub struct PlanParams {
     /// The dynamic walk's parameters, for a dynamic walk; absent in recordings from before it.
     #[serde(default, with = "sorted", skip_serializing_if = "Option::is_none")]
     pub zmp: Option<ZmpWalkParams>,
+    /// A steered walk's limits; absent for every other plan.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steer: Option<kokone_gait::steer::SteerLimits>,
     /// The targets file's name, for scripted motions.
     pub targets_name: Option<String>,
     /// The whole targets file, for scripted motions (so that `--from plan` can re-plan).
@@ -107,9 +113,25 @@ impl PlanParams {
         PlanParams { source: PlanSource::Zmp, zmp: Some(zmp), ..Self::common(poses, solver, port, send_unconverged) }
     }
 
+    /// The parameters of a steered walk (its poses are not known before it ends: 0).
+    pub fn steered(
+        zmp: ZmpWalkParams,
+        limits: kokone_gait::steer::SteerLimits,
+        solver: &Solver,
+        port: String,
+        send_unconverged: bool,
+    ) -> Self {
+        PlanParams {
+            source: PlanSource::Steered,
+            zmp: Some(zmp),
+            steer: Some(limits),
+            ..Self::common(0, solver, port, send_unconverged)
+        }
+    }
+
     /// Whether the session streams its poses (one frame each, no wait for the board between).
     pub fn streamed(&self) -> bool {
-        self.source == PlanSource::Zmp
+        matches!(self.source, PlanSource::Zmp | PlanSource::Steered)
     }
 
     /// The parameters of a scripted motion; `min_margin_m: None` accepts any margin.
@@ -147,6 +169,7 @@ impl PlanParams {
             source: PlanSource::Walk,
             walk: None,
             zmp: None,
+            steer: None,
             targets_name: None,
             targets: None,
             keyframes: None,

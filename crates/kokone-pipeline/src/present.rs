@@ -198,21 +198,7 @@ impl DynamicWalk {
     /// the one before has had its duration; the first tick after the pose that lowers the hip).
     pub fn new(robot: &Robot, walk: &ZmpWalk, params: &ZmpWalkParams) -> Self {
         let walk_start_s = walk.poses.first().map_or(0.0, |p| p.duration_s);
-        let footsteps = walk
-            .footsteps
-            .iter()
-            .map(|s| PlannedFootstep {
-                index: s.index,
-                side: s.side,
-                position_m: s.position_m,
-                sole_polygon_m: kokone_gait::stability::sole_corners(
-                    robot,
-                    &kokone_gait::footsteps::world_from_foot(robot, [s.position_m[0], s.position_m[1], 0.0]),
-                )
-                .to_vec(),
-                down_from_s: if s.down_from_s > 0.0 { walk_start_s + s.down_from_s } else { 0.0 },
-            })
-            .collect();
+        let footsteps = walk.footsteps.iter().map(|s| planned_footstep(robot, s, walk_start_s)).collect();
         let mut start_s = 0.0;
         let mut ticks = Vec::with_capacity(walk.ticks.len());
         for pose in &walk.poses {
@@ -232,6 +218,32 @@ impl DynamicWalk {
         }
     }
 
+    /// A steered walk's, before its first tick: the two starting feet; its ticks and footsteps
+    /// are added as it goes ([`DynamicWalk::push_tick`], [`DynamicWalk::set_footsteps`]).
+    pub fn steered(robot: &Robot, steer: &kokone_gait::steer::Steer<'_>, walk_start_s: f64) -> Self {
+        let mut walk = DynamicWalk {
+            footsteps: PlanFootsteps {
+                walk_start_s,
+                step_time_s: steer.params().footsteps.step_time_s,
+                double_support_fraction: steer.params().footsteps.double_support_fraction,
+                footsteps: Vec::new(),
+            },
+            ticks: Vec::new(),
+        };
+        walk.set_footsteps(robot, steer.footsteps(), walk_start_s);
+        walk
+    }
+
+    /// The footsteps (a steered walk's so far), their times from the walk's start.
+    pub fn set_footsteps(&mut self, robot: &Robot, steps: &[kokone_gait::footsteps::Footstep], walk_start_s: f64) {
+        self.footsteps.footsteps = steps.iter().map(|s| planned_footstep(robot, s, walk_start_s)).collect();
+    }
+
+    /// A steered walk's next tick, pose `pose_index` starting at `start_s`.
+    pub fn push_tick(&mut self, pose_index: u32, tick: &ZmpTick, start_s: f64) {
+        self.ticks.push(tick_messages(pose_index, tick, start_s));
+    }
+
     /// The tick that is pose `pose_index`, if any.
     pub fn tick(&self, pose_index: u32) -> Option<&(PlanZmp, PlanCom)> {
         (pose_index as usize).checked_sub(1).and_then(|k| self.ticks.get(k)).filter(|(z, _)| z.pose_index == pose_index)
@@ -241,6 +253,12 @@ impl DynamicWalk {
     /// reference ZMP's path (green) and the cart's centre of mass path (blue) over the whole
     /// walk, stamped `t`.
     pub fn footsteps_scene(&self, robot: &Robot, t: u64) -> SceneUpdate {
+        self.footsteps_scene_recent(robot, t, usize::MAX)
+    }
+
+    /// [`DynamicWalk::footsteps_scene`] with the paths of the last `ticks` ticks only (a
+    /// steered walk's scene is written again at every step).
+    pub fn footsteps_scene_recent(&self, robot: &Robot, t: u64, ticks: usize) -> SceneUpdate {
         let time = Time::from_nanos(t);
         let d = &robot.description().foot;
         let mut entity = SceneEntity::new(time, frames::WORLD, "footsteps");
@@ -249,7 +267,10 @@ impl DynamicWalk {
             .footsteps
             .iter()
             .map(|s| SizedPrimitive {
-                pose: fox_pose(&Isometry3::translation(s.position_m[0], s.position_m[1], 0.0005)),
+                pose: fox_pose(&Isometry3::from_parts(
+                    nalgebra::Translation3::new(s.position_m[0], s.position_m[1], 0.0005),
+                    nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), s.yaw_rad),
+                )),
                 size: v3(d.length_m, d.width_m, 0.001),
                 color: if s.side == Side::Right { RIGHT_FOOT } else { LEFT_FOOT },
             })
@@ -264,9 +285,10 @@ impl DynamicWalk {
             colors: Vec::new(),
             indices: Vec::new(),
         };
+        let recent = &self.ticks[self.ticks.len().saturating_sub(ticks)..];
         entity.lines = vec![
-            path(self.ticks.iter().map(|(z, _)| v3(z.reference_m[0], z.reference_m[1], 0.001)).collect(), GREEN),
-            path(self.ticks.iter().map(|(_, c)| v3(c.cart_m[0], c.cart_m[1], 0.001)).collect(), BLUE),
+            path(recent.iter().map(|(z, _)| v3(z.reference_m[0], z.reference_m[1], 0.001)).collect(), GREEN),
+            path(recent.iter().map(|(_, c)| v3(c.cart_m[0], c.cart_m[1], 0.001)).collect(), BLUE),
         ];
         SceneUpdate { deletions: Vec::new(), entities: vec![entity] }
     }
@@ -282,6 +304,19 @@ impl DynamicWalk {
         let mut entity = SceneEntity::new(Time::from_nanos(t), frames::WORLD, "zmp");
         entity.spheres = vec![disc(zmp.reference_m, GREEN), disc(zmp.cart_m, BLUE), disc(zmp.multibody_m, ORANGE)];
         SceneUpdate { deletions: Vec::new(), entities: vec![entity] }
+    }
+}
+
+/// A footstep as `/plan/footsteps` has it, its time from the session's start.
+fn planned_footstep(robot: &Robot, s: &kokone_gait::footsteps::Footstep, walk_start_s: f64) -> PlannedFootstep {
+    let foot = kokone_gait::steer::world_from_foot_turned(robot, [s.position_m[0], s.position_m[1], 0.0], s.yaw_rad);
+    PlannedFootstep {
+        index: s.index,
+        side: s.side,
+        position_m: s.position_m,
+        yaw_rad: s.yaw_rad,
+        sole_polygon_m: kokone_gait::stability::sole_corners(robot, &foot).to_vec(),
+        down_from_s: if s.down_from_s > 0.0 { walk_start_s + s.down_from_s } else { 0.0 },
     }
 }
 

@@ -513,6 +513,9 @@ pub struct Rerun {
     pub given: Option<Vec<GivenIk>>,
     /// A dynamic walk's footsteps and ticks: re-planned, or as recorded.
     pub dynamic: Option<DynamicWalk>,
+    /// A steered walk re-planned: its commands as recorded (`plan` is then empty: the walk is
+    /// planned again as it runs, [`crate::Session::run_steered`]).
+    pub commands: Option<Vec<crate::steered::Arrived>>,
     /// The solver.
     pub solver: Solver,
     /// The GA seed of the re-run (0 for the closed form unless given).
@@ -544,7 +547,12 @@ pub fn rerun_from(robot: &Robot, rec: &Recording, stage: Stage, choice: SolverCh
     };
     let seed = if let Solver::Ga(o) = &solver { o.seed } else { choice.seed.unwrap_or(0) };
     let mut dynamic = None;
+    let mut commands = None;
     let plan = match (stage, params.source, &params.walk, &params.targets) {
+        (Stage::Plan, PlanSource::Steered, ..) if params.zmp.is_some() && params.steer.is_some() => {
+            commands = Some(commands_from(rec)?);
+            Vec::new()
+        }
         (Stage::Plan, PlanSource::Walk, Some(walk), _) => kokone_gait::plan_walk(robot, walk)
             .map_err(|e| replan(format!("the recorded walk cannot be planned again: {e}")))?,
         (Stage::Plan, PlanSource::Zmp, ..) if params.zmp.is_some() => {
@@ -570,5 +578,33 @@ pub fn rerun_from(robot: &Robot, rec: &Recording, stage: Stage, choice: SolverCh
         Stage::Encode => Some(ik_from(rec, plan.len())?),
         _ => None,
     };
-    Ok(Rerun { params, plan, given, dynamic, solver, seed })
+    Ok(Rerun { params, plan, given, dynamic, commands, solver, seed })
+}
+
+/// A steered walk's commands as it took them (`/cmd/velocity`), each at the walk time it was
+/// taken, with its source.
+pub fn commands_from(rec: &Recording) -> Result<Vec<crate::steered::Arrived>, PipelineError> {
+    let mut out = Vec::new();
+    for m in rec.on(Topic::CmdVelocity) {
+        let c: kokone_log::messages::CmdVelocity = m.decode()?;
+        let source =
+            crate::steered::SOURCES.into_iter().find(|s| *s == c.source).ok_or_else(|| PipelineError::Replan {
+                problem: format!("/cmd/velocity has a command from {:?}, an unknown source", c.source),
+            })?;
+        let command = kokone_gait::steer::VelocityCommand {
+            t_s: c.t_s,
+            vx_m_s: c.vx_m_s,
+            vy_m_s: c.vy_m_s,
+            wz_rad_s: c.wz_rad_s,
+        };
+        command.validate().map_err(|e| PipelineError::Replan { problem: format!("/cmd/velocity: {e}") })?;
+        out.push(crate::steered::Arrived { command, source });
+    }
+    if out.is_empty() {
+        return Err(PipelineError::Missing {
+            topic: "/cmd/velocity",
+            why: "a steered walk is planned again from them",
+        });
+    }
+    Ok(out)
 }

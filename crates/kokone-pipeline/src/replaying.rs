@@ -240,6 +240,11 @@ fn rerun<H: ReplayHost>(
     };
     let opening = Opening::Rerun { poses: rerun.plan.len() as u64 };
     let given = rerun.given.as_deref();
+    if request.dry_run && rerun.commands.is_some() {
+        return Err(PipelineError::Replan {
+            problem: "a steered walk is planned as it runs: re-run it into a file (--port mock sends nothing) instead of --dry-run".into(),
+        });
+    }
     if request.dry_run {
         // The session into memory with no port; its frames are what would be sent.
         let params = PlanParams { ease_steps: config.ease_steps, ..rerun.params.clone() };
@@ -288,7 +293,14 @@ fn rerun<H: ReplayHost>(
         session.record_dynamic_walk(d.clone());
     }
     let mut control = host.control(opening)?;
-    let result = session.run(&rerun.plan, given, control.as_mut());
+    let result = match (&rerun.commands, &params.zmp, &params.steer) {
+        (Some(commands), Some(zmp), Some(limits)) => {
+            let mut steer = kokone_gait::steer::Steer::new(robot, zmp, limits).map_err(PipelineError::Plan)?;
+            let mut script = crate::steered::Script::recorded(commands.clone());
+            session.run_steered(&mut steer, &mut script, control.as_mut())
+        }
+        _ => session.run(&rerun.plan, given, control.as_mut()),
+    };
     drop(control);
     for (level, line) in host.closing_lines() {
         session.log(level, &line)?;

@@ -14,7 +14,7 @@ use kokone_balance::{Balance, Imu, Tick};
 use kokone_ga::{GaOptions, GenerationReport, Observer};
 use kokone_gait::{PlannedPose, Support};
 use kokone_log::foxglove::LogLevel;
-use kokone_log::messages::{BalanceMode, ImuReading};
+use kokone_log::messages::{BalanceMode, CmdVelocity, ImuReading};
 use kokone_log::messages::{CommandServo, GaGeneration, IkSolution, Ssc32Command};
 use kokone_log::{LogError, Recorder, Topic};
 use kokone_model::frames;
@@ -77,6 +77,14 @@ struct Balancer {
     pose_hip_m: Option<nalgebra::Vector3<f64>>,
     closed_ticks: u32,
     ticks: u32,
+}
+
+/// Where a run is in time: the next pose's start and the last flush, seconds from the session's
+/// start.
+#[derive(Debug, Clone, Copy, Default)]
+struct RunClock {
+    start_s: f64,
+    flushed_s: f64,
 }
 
 /// A streamed frame sent later than this after its due time is late (on `/log`).
@@ -230,11 +238,7 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
         given: Option<&[GivenIk]>,
         control: &mut dyn Control,
     ) -> Result<Summary, PipelineError> {
-        let facts = Summary::of_plan(self.robot, plan);
-        self.summary.single_support_poses = facts.single_support_poses;
-        self.summary.clearance = facts.clearance;
-        self.summary.stance_limit = facts.stance_limit;
-        self.summary.servo_full_torque_error_rad = facts.servo_full_torque_error_rad;
+        self.plan_facts(plan);
         if self.ticks() {
             self.check_serial_budget(plan)?;
         }
@@ -249,40 +253,71 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             self.recorder.write(t, &footsteps)?;
             self.recorder.write(t, &scene)?;
         }
-        let mut start_s = 0.0;
-        // A streamed plan's poses (20 ms ticks) are flushed together every `flush_interval`,
-        // not one by one (a flush ends a chunk: a chunk per tick compresses badly); any other
-        // plan's after every pose.
-        let mut flushed_s = 0.0;
+        let mut clock = RunClock::default();
         for pose in plan {
-            let t = self.ns(start_s);
             let given_pose = given.and_then(|g| g.get(pose.index as usize));
-            if let Err(e) = self.pose(pose, given_pose, start_s, control) {
-                let at = self.port_ns().map_or(t, |p| p.max(t));
-                log_line(&mut self.recorder, at, LogLevel::Error, &e.to_string())?;
-                self.recorder.flush()?;
-                return Err(e);
-            }
-            self.summary.poses_done += 1;
-            self.summary.min_margin_m = self.summary.min_margin_m.min(pose.stability.margin_m);
-            start_s += pose.duration_s;
-            if !self.ticks() || start_s - flushed_s >= self.config.flush_interval.as_secs_f64() - 1e-9 {
-                self.recorder.flush()?;
-                flushed_s = start_s;
-            }
-            control.pose_done(pose);
+            self.run_pose(pose, given_pose, &mut clock, control)?;
         }
+        self.end_run(plan.last(), clock.start_s, control)
+    }
+
+    /// The plan's facts for the summary.
+    fn plan_facts(&mut self, plan: &[PlannedPose]) {
+        let facts = Summary::of_plan(self.robot, plan);
+        self.summary.single_support_poses = facts.single_support_poses;
+        self.summary.clearance = facts.clearance;
+        self.summary.stance_limit = facts.stance_limit;
+        self.summary.servo_full_torque_error_rad = facts.servo_full_torque_error_rad;
+    }
+
+    /// One pose of a run at `clock.start_s`: sent, its failure on `/log`, the recording flushed
+    /// (a streamed plan's poses, 20 ms ticks, together every `flush_interval`, not one by one:
+    /// a flush ends a chunk and a chunk per tick compresses badly; any other plan's after every
+    /// pose).
+    fn run_pose(
+        &mut self,
+        pose: &PlannedPose,
+        given: Option<&GivenIk>,
+        clock: &mut RunClock,
+        control: &mut dyn Control,
+    ) -> Result<(), PipelineError> {
+        let t = self.ns(clock.start_s);
+        if let Err(e) = self.pose(pose, given, clock.start_s, control) {
+            let at = self.port_ns().map_or(t, |p| p.max(t));
+            log_line(&mut self.recorder, at, LogLevel::Error, &e.to_string())?;
+            self.recorder.flush()?;
+            return Err(e);
+        }
+        self.summary.poses_done += 1;
+        self.summary.min_margin_m = self.summary.min_margin_m.min(pose.stability.margin_m);
+        clock.start_s += pose.duration_s;
+        if !self.ticks() || clock.start_s - clock.flushed_s >= self.config.flush_interval.as_secs_f64() - 1e-9 {
+            self.recorder.flush()?;
+            clock.flushed_s = clock.start_s;
+        }
+        control.pose_done(pose);
+        Ok(())
+    }
+
+    /// After a run's last pose (`last`, ending at `end_s`): the last streamed move waited for,
+    /// the summary and the session's last lines.
+    fn end_run(
+        &mut self,
+        last: Option<&PlannedPose>,
+        end_s: f64,
+        control: &mut dyn Control,
+    ) -> Result<Summary, PipelineError> {
         if self.ticks()
             && self.transport.is_some()
-            && let Some(last) = plan.last()
+            && let Some(last) = last
         {
             // The last streamed move ends; the board says when it is done.
-            self.wait_until(Duration::from_secs_f64(start_s), last.index, control)?;
+            self.wait_until(Duration::from_secs_f64(end_s), last.index, control)?;
             let ssc = |error| PipelineError::Ssc32 { pose: last.index, error };
             self.transport_mut()?.wait_until_idle(Duration::from_millis(20), Duration::from_secs(2)).map_err(ssc)?;
             self.drain()?;
         }
-        self.summary.duration_s = start_s;
+        self.summary.duration_s = end_s;
         if let Some(b) = &self.balance {
             self.summary.balance_ticks = Some((b.closed_ticks, b.ticks));
             self.summary.balance_fault = b.stage.fault().map(str::to_string);
@@ -291,7 +326,7 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             let jitter = self.jitter.summary();
             let late = self.summary.late_frames;
             let line = format!("streamed {} frames: {jitter}; {late} late (> {:.0} ms)", jitter.frames, LATE_S * 1e3);
-            let t = self.ns(start_s);
+            let t = self.ns(end_s);
             log_line(&mut self.recorder, t, if late > 0 { LogLevel::Warning } else { LogLevel::Info }, &line)?;
             self.summary.send_jitter = Some(jitter);
         }
@@ -299,9 +334,103 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             self.summary.min_margin_m = 0.0;
         }
         let done = format!("session done: {} poses", self.summary.poses_done);
-        let t = self.ns(start_s);
+        let t = self.ns(end_s);
         log_line(&mut self.recorder, t, LogLevel::Info, &done)?;
         Ok(self.summary.clone())
+    }
+
+    /// Runs a steered walk (see [`crate::steered`]): its first pose lowers the hip, then one
+    /// tick after another, each taking the commands that have come by its time (recorded on
+    /// `/cmd/velocity`; one the limits changed is said on `/log`), planned by `steer`, recorded
+    /// (`/plan/zmp`, `/plan/com`; `/plan/footsteps` each time a step begins) and sent as a
+    /// streamed or balanced tick, until the commands have ended and the robot stands.
+    pub fn run_steered(
+        &mut self,
+        steer: &mut kokone_gait::steer::Steer<'_>,
+        commands: &mut dyn crate::steered::Commands,
+        control: &mut dyn Control,
+    ) -> Result<Summary, PipelineError> {
+        let lower = steer.lower_pose().clone();
+        let walk_start_s = lower.duration_s;
+        self.dynamic = Some(present::DynamicWalk::steered(self.robot, steer, walk_start_s));
+        if self.ticks() {
+            // Every tick has the same period: the lowering pose and one tick stand for all.
+            let mut probe = steer.clone();
+            let tick = probe.tick().map_err(PipelineError::Plan)?;
+            self.check_serial_budget(&[lower.clone(), tick.pose])?;
+        }
+        self.write_footsteps(self.config.base_time_ns)?;
+        let mut poses = vec![lower.clone()];
+        let mut clock = RunClock::default();
+        self.run_pose(&lower, None, &mut clock, control)?;
+        loop {
+            let walk_s = steer.time_s();
+            let t = self.ns(clock.start_s);
+            for c in commands.poll(walk_s) {
+                let asked = kokone_gait::steer::VelocityCommand { t_s: walk_s, ..c.command };
+                let limited = steer.command(&asked);
+                let message = CmdVelocity {
+                    t_s: walk_s,
+                    vx_m_s: asked.vx_m_s,
+                    vy_m_s: asked.vy_m_s,
+                    wz_rad_s: asked.wz_rad_s,
+                    source: c.source.to_string(),
+                    limited,
+                };
+                self.recorder.write(t, &message)?;
+                let asked_v = [asked.vx_m_s, asked.vy_m_s, asked.wz_rad_s];
+                if limited.iter().zip(&asked_v).any(|(l, a)| (l - a).abs() > 1e-12) {
+                    let line = crate::steered::limited_line(&asked_v, &limited, c.source);
+                    log_line(&mut self.recorder, t, LogLevel::Warning, &line)?;
+                }
+            }
+            for note in commands.notes() {
+                log_line(&mut self.recorder, t, LogLevel::Warning, &note)?;
+            }
+            if commands.ended() && steer.at_rest() {
+                break;
+            }
+            if control.should_stop() {
+                return Err(PipelineError::Interrupted { pose: u32::try_from(poses.len()).unwrap_or(u32::MAX) });
+            }
+            let tick = match steer.tick() {
+                Ok(tick) => tick,
+                Err(e) => {
+                    let e = PipelineError::Plan(e);
+                    log_line(&mut self.recorder, t, LogLevel::Error, &e.to_string())?;
+                    self.recorder.flush()?;
+                    return Err(e);
+                }
+            };
+            if let Some(d) = self.dynamic.as_mut() {
+                d.push_tick(tick.pose.index, &tick.zmp, clock.start_s);
+                if tick.footstep.is_some() {
+                    d.set_footsteps(self.robot, steer.footsteps(), walk_start_s);
+                }
+            }
+            if tick.footstep.is_some() {
+                self.write_footsteps(t)?;
+            }
+            self.run_pose(&tick.pose, None, &mut clock, control)?;
+            poses.push(tick.pose);
+        }
+        self.plan_facts(&poses);
+        if let (Some(tr), Some(last)) = (self.transport.as_mut(), poses.last()) {
+            let travel = last.world_from_hip.translation.vector - lower.world_from_hip.translation.vector;
+            tr.port_mut().expect_hip_travel([travel.x, travel.y]);
+        }
+        self.end_run(poses.last(), clock.start_s, control)
+    }
+
+    /// The dynamic walk's footsteps so far and their scene, at `t`.
+    fn write_footsteps(&mut self, t: u64) -> Result<(), PipelineError> {
+        if let Some(d) = &self.dynamic {
+            let scene = d.footsteps_scene_recent(self.robot, t, crate::steered::SCENE_TICKS);
+            let footsteps = d.footsteps.clone();
+            self.recorder.write(t, &footsteps)?;
+            self.recorder.write(t, &scene)?;
+        }
+        Ok(())
     }
 
     /// A streamed plan sends one frame per pose and the next follows when the pose's time is up,

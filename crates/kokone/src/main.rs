@@ -20,6 +20,7 @@ mod recording_file;
 mod replay_cmd;
 mod session;
 mod ssc32_cmd;
+mod teleop;
 mod tune_cmd;
 mod walk_cmd;
 

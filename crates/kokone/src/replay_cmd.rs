@@ -227,7 +227,7 @@ impl Host<'_> {
             Opening::Resend { .. } => BTreeMap::from([("replay_of".to_string(), self.args.file.display().to_string())]),
             Opening::Rerun { .. } => BTreeMap::new(),
         };
-        let live = session::start_live(self.robot, &self.args.live)?;
+        let live = session::start_live(self.robot, &self.args.live, None)?;
         let tap = live.tap();
         self.live = Some(live);
         let file = std::io::BufWriter::new(out.create("recording")?);

@@ -36,6 +36,8 @@ pub struct Setup<'a> {
     pub balance: Option<kokone_balance::BalanceParams>,
     /// Live viewers.
     pub live: crate::args::LiveArgs,
+    /// A steered walk's Foxglove commands go here (the live server takes clients' messages).
+    pub teleop: Option<std::sync::mpsc::Sender<kokone_live::TeleopMessage>>,
 }
 
 impl Setup<'_> {
@@ -81,14 +83,25 @@ impl Live {
 /// Starts the viewers asked for: the Foxglove server of `--foxglove ADDR` (says where it is,
 /// waits `--foxglove-wait-s` for a viewer), the rerun stream of `--rerun-connect` or
 /// `--rerun-spawn` (one that does not answer is said so; the session goes on without it).
-pub fn start_live(robot: &Robot, live: &crate::args::LiveArgs) -> anyhow::Result<Live> {
+pub fn start_live(
+    robot: &Robot,
+    live: &crate::args::LiveArgs,
+    teleop: Option<std::sync::mpsc::Sender<kokone_live::TeleopMessage>>,
+) -> anyhow::Result<Live> {
     let mut out = Live::default();
     if let Some(addr) = live.foxglove.as_deref() {
         if !(live.foxglove_wait_s.is_finite() && live.foxglove_wait_s >= 0.0) {
             anyhow::bail!("--foxglove-wait-s {} must be a number of seconds ≥ 0", live.foxglove_wait_s);
         }
         let urdf = kokone_model::urdf::urdf(robot);
-        let server = kokone_live::LiveServer::start(addr, &urdf)?;
+        let steered = teleop.is_some();
+        let server = kokone_live::LiveServer::start_steered(addr, &urdf, teleop)?;
+        if steered {
+            io::info(&format!(
+                "Foxglove steers: a Teleop panel publishing on {} (the shipped layout's Steer tab)",
+                kokone_live::TELEOP_TOPIC
+            ));
+        }
         io::info(&format!("Foxglove: {} (Open connection → Foxglove WebSocket)", server.url()));
         if live.foxglove_wait_s > 0.0 {
             // Every channel but the URDF's: a viewer that subscribes to all it is offered.
@@ -196,6 +209,29 @@ pub fn end_live_lines(live: Live) -> Vec<(kokone_log::foxglove::LogLevel, String
     lines
 }
 
+/// What a session runs: poses planned before, or a walk steered as it goes.
+pub enum Plan<'a> {
+    /// Every pose, planned.
+    Poses(&'a [PlannedPose]),
+    /// The dynamic walk steered by these commands (the keyboard, a Foxglove client, a file).
+    Steered {
+        /// The walk.
+        steer: kokone_gait::steer::Steer<'a>,
+        /// Its commands.
+        commands: Box<dyn kokone_pipeline::steered::Commands + 'a>,
+    },
+}
+
+impl Plan<'_> {
+    /// Poses known before the session (0 for a steered walk).
+    fn len(&self) -> usize {
+        match self {
+            Plan::Poses(p) => p.len(),
+            Plan::Steered { .. } => 0,
+        }
+    }
+}
+
 /// What a session's plan came from, for its `/plan/params`.
 #[derive(Debug, Clone)]
 pub enum Origin {
@@ -203,6 +239,8 @@ pub enum Origin {
     Walk(WalkParams),
     /// The dynamic walk with these parameters.
     Zmp(ZmpWalkParams),
+    /// The dynamic walk steered within these limits.
+    Steered(ZmpWalkParams, kokone_gait::steer::SteerLimits),
     /// A targets file, with the margin it was planned with (`None`: any).
     Targets {
         /// The file.
@@ -217,7 +255,7 @@ pub enum Origin {
 pub fn session(
     robot: &Robot,
     calibration: &Calibration,
-    plan: &[PlannedPose],
+    plan: Plan<'_>,
     origin: Origin,
     s: &Setup<'_>,
     mut files: Files,
@@ -238,6 +276,7 @@ pub fn session(
     let params: PlanParams = match origin {
         Origin::Walk(walk) => PlanParams::walk(walk, plan.len(), &solver, port, send_unconverged),
         Origin::Zmp(zmp) => PlanParams::zmp(zmp, plan.len(), &solver, port, send_unconverged),
+        Origin::Steered(zmp, limits) => PlanParams::steered(zmp, limits, &solver, port, send_unconverged),
         Origin::Targets { file, min_margin_m } => {
             PlanParams::targets(*file, min_margin_m, plan.len(), &solver, port, send_unconverged)
         }
@@ -264,7 +303,7 @@ pub fn session(
         ("port".to_string(), params.port.clone()),
         ("parameters".to_string(), serde_json::to_string(&params)?),
     ]));
-    let live = start_live(robot, &s.live)?;
+    let live = start_live(robot, &s.live, s.teleop.clone())?;
     let config = SessionConfig { live: live.tap(), ..config };
     let file = std::io::BufWriter::new(out.create("recording")?);
     let mut session = Session::start(robot, calibration, config, Header::Session(&params), file, &metadata, transport)
@@ -273,7 +312,10 @@ pub fn session(
         session.record_dynamic_walk(d.clone());
     }
     let mut control = CliControl::new(plan.len() as u64, "poses", s.progress, false)?;
-    let result = session.run(plan, None, &mut control);
+    let result = match plan {
+        Plan::Poses(poses) => session.run(poses, None, &mut control),
+        Plan::Steered { mut steer, mut commands } => session.run_steered(&mut steer, commands.as_mut(), &mut control),
+    };
     drop(control);
     end_live(&mut session, live)?;
     let counts = session.counts().clone();

@@ -14,7 +14,7 @@ use kokone_ssc32::{Calibration, PortSpec};
 
 use crate::args::{DEFAULT_SEED, LiveArgs, OutArgs, PortArgs, SendArgs, SolverArg, SolverArgs};
 use crate::io::{self, Files};
-use crate::session::{self, Origin, Setup};
+use crate::session::{self, Origin, Plan, Setup};
 
 /// Options every recorded session shares.
 #[derive(Debug, Clone, Args)]
@@ -106,6 +106,26 @@ pub struct WalkArgs {
         "zmp_r", "foot_lift_m", "hip_height_m", "balance_params",
     ])]
     params: Option<PathBuf>,
+    /// Dynamic walk, steered: velocity commands from this file, a JSON array of `{"t_s",
+    /// "vx_m_s", "vy_m_s", "wz_rad_s"}` (schemas/velocity-commands.schema.json), each held
+    /// until the next, the last a stop; recorded on `/cmd/velocity`.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["speed_m_s", "steps", "teleop"])]
+    commands: Option<PathBuf>,
+    /// Dynamic walk, steered live: W/S (↑/↓) forward and back, A/D (←/→) turn, Q/E sideways,
+    /// space stops, Esc or x ends the walk standing; and, with --foxglove, Foxglove's Teleop
+    /// panel (a Twist as JSON on /teleop/cmd_vel). A client's commands stop after
+    /// --command-timeout-s of silence.
+    #[arg(long, conflicts_with_all = ["speed_m_s", "steps"])]
+    teleop: bool,
+    /// Steered walk: its limits, a JSON file of `{"max_forward_m_s", "max_backward_m_s",
+    /// "max_sideways_m_s", "max_turn_rad_s", "max_acceleration_m_s2",
+    /// "max_turn_acceleration_rad_s2", "start_delay_s"}` (every field has a default).
+    #[arg(long, value_name = "FILE")]
+    steer_limits: Option<PathBuf>,
+    /// Steered walk: a client that sends no command for this long is taken to have gone, and
+    /// the robot stops, seconds.
+    #[arg(long, default_value_t = 0.3)]
+    command_timeout_s: f64,
     #[command(flatten)]
     session: SessionArgs,
 }
@@ -128,6 +148,16 @@ pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files: Fi
     if let (Some(path), Gait::Static) = (&args.params, args.gait) {
         anyhow::bail!("--params {}: a parameters file is the dynamic walk's; add --gait zmp", path.display());
     }
+    let steered = args.commands.is_some() || args.teleop;
+    if steered && args.gait != Gait::Zmp {
+        anyhow::bail!("--commands and --teleop steer the dynamic walk: add --gait zmp");
+    }
+    if args.steer_limits.is_some() && !steered {
+        anyhow::bail!("--steer-limits applies to a steered walk: add --commands FILE or --teleop");
+    }
+    if steered {
+        return steered_walk(robot, calibration, args, files);
+    }
     if let (Some(path), Gait::Zmp) = (&args.params, args.gait) {
         let candidate: kokone_tune::Candidate = crate::tune_cmd::read_json(path, "walk parameters")?;
         candidate.zmp.validate().with_context(|| format!("{}: the walk's parameters", path.display()))?;
@@ -138,7 +168,14 @@ pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files: Fi
         let walk = kokone_gait::plan_zmp_walk(robot, &params).context("the dynamic walk cannot be planned")?;
         let dynamic = kokone_pipeline::DynamicWalk::new(robot, &walk, &params);
         let setup = Setup { dynamic: Some(&dynamic), balance: candidate.balance, ..s.setup()? };
-        return session::session(robot, calibration, &walk.poses, Origin::Zmp(params), &setup, files.and_reading(path));
+        return session::session(
+            robot,
+            calibration,
+            Plan::Poses(&walk.poses),
+            Origin::Zmp(params),
+            &setup,
+            files.and_reading(path),
+        );
     }
     if args.gait == Gait::Zmp {
         let defaults = ZmpWalkParams::default();
@@ -159,7 +196,7 @@ pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files: Fi
         let walk = kokone_gait::plan_zmp_walk(robot, &params).context("the dynamic walk cannot be planned")?;
         let dynamic = kokone_pipeline::DynamicWalk::new(robot, &walk, &params);
         let setup = Setup { dynamic: Some(&dynamic), ..s.setup()? };
-        return session::session(robot, calibration, &walk.poses, Origin::Zmp(params), &setup, files);
+        return session::session(robot, calibration, Plan::Poses(&walk.poses), Origin::Zmp(params), &setup, files);
     }
     let params = WalkParams {
         step_length_m: args.step_length_m,
@@ -171,7 +208,78 @@ pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files: Fi
         min_margin_m: s.min_margin_mm / 1000.0,
     };
     let plan = kokone_gait::plan_walk(robot, &params).context("the walk cannot be planned")?;
-    session::session(robot, calibration, &plan, Origin::Walk(params), &s.setup()?, files)
+    session::session(robot, calibration, Plan::Poses(&plan), Origin::Walk(params), &s.setup()?, files)
+}
+
+/// The dynamic walk's parameters from the flags (or `--params`' file with its balance gains).
+fn zmp_params(args: &WalkArgs) -> anyhow::Result<(ZmpWalkParams, Option<kokone_balance::BalanceParams>)> {
+    if let Some(path) = &args.params {
+        let candidate: kokone_tune::Candidate = crate::tune_cmd::read_json(path, "walk parameters")?;
+        candidate.zmp.validate().with_context(|| format!("{}: the walk's parameters", path.display()))?;
+        if let Some(b) = &candidate.balance {
+            b.validate().with_context(|| format!("{}: the balance parameters", path.display()))?;
+        }
+        return Ok((candidate.zmp, candidate.balance));
+    }
+    let defaults = ZmpWalkParams::default();
+    let params = ZmpWalkParams {
+        footsteps: FootstepRequest {
+            speed_m_s: args.speed_m_s,
+            steps: args.steps,
+            step_width_m: args.step_width_m,
+            step_time_s: args.step_time_s,
+            double_support_fraction: args.double_support_fraction,
+        },
+        hip_height_m: args.hip_height_m.unwrap_or(defaults.hip_height_m),
+        lift_m: args.foot_lift_m,
+        period_s: args.period_s,
+        r: args.zmp_r,
+        ..defaults
+    };
+    params.validate().context("the dynamic walk's parameters")?;
+    Ok((params, None))
+}
+
+/// `walk --gait zmp --commands FILE` or `--teleop`: the dynamic walk steered as it goes.
+fn steered_walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files: Files) -> anyhow::Result<ExitCode> {
+    let (params, balance) = zmp_params(args)?;
+    let mut files = files;
+    let limits = match &args.steer_limits {
+        Some(path) => {
+            files = files.and_reading(path);
+            let limits: kokone_gait::steer::SteerLimits = crate::tune_cmd::read_json(path, "steering limits")?;
+            limits.validate().with_context(|| format!("{}: the steering limits", path.display()))?;
+            limits
+        }
+        None => kokone_gait::steer::SteerLimits::default(),
+    };
+    if let Some(path) = &args.params {
+        files = files.and_reading(path);
+    }
+    let timeout = args.command_timeout_s;
+    if !(timeout.is_finite() && timeout > 0.0 && timeout <= 10.0) {
+        anyhow::bail!("--command-timeout-s {}: give a time in (0, 10] s", kokone_model::Num(timeout));
+    }
+    let steer = kokone_gait::steer::Steer::new(robot, &params, &limits).context("the steered walk cannot start")?;
+    let mut teleop_sender = None;
+    let commands: Box<dyn kokone_pipeline::steered::Commands> = match &args.commands {
+        Some(path) => {
+            files = files.and_reading(path);
+            let list: Vec<kokone_gait::steer::VelocityCommand> = crate::tune_cmd::read_json(path, "command file")?;
+            Box::new(
+                kokone_pipeline::steered::Script::file(&list)
+                    .with_context(|| format!("{}: the velocity commands", path.display()))?,
+            )
+        }
+        None => {
+            let (teleop, sender) = crate::teleop::Teleop::start(args.session.live.foxglove.is_some(), timeout)?;
+            teleop_sender = sender;
+            Box::new(teleop)
+        }
+    };
+    let setup = Setup { balance, teleop: teleop_sender, ..args.session.setup()? };
+    let plan = Plan::Steered { steer, commands };
+    session::session(robot, calibration, plan, Origin::Steered(params, limits), &setup, files)
 }
 
 pub fn run(robot: &Robot, calibration: &Calibration, args: &RunArgs, files: Files) -> anyhow::Result<ExitCode> {
@@ -183,7 +291,7 @@ pub fn run(robot: &Robot, calibration: &Calibration, args: &RunArgs, files: File
     let plan = kokone_gait::plan_keyframes(robot, &file, min_margin_m.unwrap_or(f64::NEG_INFINITY))
         .with_context(|| format!("{} cannot be run", args.targets.display()))?;
     let origin = Origin::Targets { file: Box::new(file), min_margin_m };
-    session::session(robot, calibration, &plan, origin, &args.session.setup()?, files)
+    session::session(robot, calibration, Plan::Poses(&plan), origin, &args.session.setup()?, files)
 }
 
 impl SessionArgs {
@@ -202,6 +310,7 @@ impl SessionArgs {
             dynamic: None,
             balance: None,
             live: self.live.clone(),
+            teleop: None,
         })
     }
 }

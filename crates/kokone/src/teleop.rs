@@ -1,0 +1,177 @@
+//! `kokone walk --gait zmp --teleop`: a steered walk's live commands, from the keyboard (a
+//! terminal on stdin, raw mode) and from Foxglove clients (the live server's client publish on
+//! [`kokone_live::TELEOP_TOPIC`]).
+//!
+//! The keys latch a velocity (each press moves it one notch; the terminal is always there, so
+//! the keyboard needs no watchdog): W/S or ↑/↓ forward and back by 1 cm/s, A/D or ←/→ turn by
+//! 5°/s, Q/E sideways by 1 cm/s, space stops, Esc, x or Ctrl-C end the walk standing. A client
+//! may go away without a word: its last command holds only `timeout_s`, then the watchdog stops
+//! the robot. A client's message that is not a Twist is refused (said on stderr, counted) and
+//! the walk goes on.
+
+use std::io::IsTerminal;
+use std::sync::mpsc::{Receiver, Sender};
+use std::time::Duration;
+
+use kokone_gait::steer::VelocityCommand;
+use kokone_live::TeleopMessage;
+use kokone_pipeline::steered::{Arrived, Commands, Watchdog};
+
+use crate::io;
+
+/// One key press: forward or sideways, m/s.
+const SPEED_NOTCH_M_S: f64 = 0.01;
+/// One key press: turning, rad/s.
+const TURN_NOTCH_RAD_S: f64 = 5.0 * std::f64::consts::PI / 180.0;
+/// Refused client messages reported one by one; the rest are counted.
+const REFUSALS_SHOWN: u64 = 5;
+
+/// The live command source.
+pub struct Teleop {
+    keys: bool,
+    clients: Option<Receiver<TeleopMessage>>,
+    /// The keyboard's latched velocity.
+    latched: [f64; 3],
+    watchdog: Watchdog,
+    /// The last command came from a client (the watchdog's to stop).
+    client_last: bool,
+    ended: bool,
+    refused: u64,
+    /// Refusals for `/log`, not yet taken.
+    notes: Vec<String>,
+}
+
+impl Teleop {
+    /// The keyboard if stdin is a terminal, the clients if `foxglove`; and the sender the live
+    /// server gives the clients' messages to.
+    pub fn start(foxglove: bool, timeout_s: f64) -> anyhow::Result<(Teleop, Option<Sender<TeleopMessage>>)> {
+        let keys = std::io::stdin().is_terminal() && crossterm::terminal::enable_raw_mode().is_ok();
+        if !keys && !foxglove {
+            anyhow::bail!(
+                "--teleop steers from the keyboard (a terminal on stdin) or from Foxglove (add --foxglove 127.0.0.1:8765); there is neither"
+            );
+        }
+        if keys {
+            io::info(
+                "steer: W/S or ↑/↓ forward/back 1 cm/s, A/D or ←/→ turn 5°/s, Q/E sideways 1 cm/s, space stops, Esc or x ends",
+            );
+        }
+        let (sender, clients) = if foxglove {
+            let (s, r) = std::sync::mpsc::channel();
+            (Some(s), Some(r))
+        } else {
+            (None, None)
+        };
+        let teleop = Teleop {
+            keys,
+            clients,
+            latched: [0.0; 3],
+            watchdog: Watchdog::new(timeout_s),
+            client_last: false,
+            ended: false,
+            refused: 0,
+            notes: Vec::new(),
+        };
+        Ok((teleop, sender))
+    }
+
+    fn key_commands(&mut self, walk_s: f64, out: &mut Vec<Arrived>) {
+        use crossterm::event::{Event, KeyCode, KeyEventKind, KeyModifiers, poll, read};
+        while self.keys && !self.ended && poll(Duration::ZERO).unwrap_or(false) {
+            let Ok(Event::Key(k)) = read() else { continue };
+            if k.kind != KeyEventKind::Press {
+                continue;
+            }
+            let before = self.latched;
+            match k.code {
+                KeyCode::Char('w' | 'W') | KeyCode::Up => self.latched[0] += SPEED_NOTCH_M_S,
+                KeyCode::Char('s' | 'S') | KeyCode::Down => self.latched[0] -= SPEED_NOTCH_M_S,
+                KeyCode::Char('a' | 'A') | KeyCode::Left => self.latched[2] += TURN_NOTCH_RAD_S,
+                KeyCode::Char('d' | 'D') | KeyCode::Right => self.latched[2] -= TURN_NOTCH_RAD_S,
+                KeyCode::Char('q' | 'Q') => self.latched[1] += SPEED_NOTCH_M_S,
+                KeyCode::Char('e' | 'E') => self.latched[1] -= SPEED_NOTCH_M_S,
+                KeyCode::Char(' ') => self.latched = [0.0; 3],
+                KeyCode::Char('c') if k.modifiers.contains(KeyModifiers::CONTROL) => self.end(walk_s, out),
+                KeyCode::Esc | KeyCode::Char('x' | 'X') => self.end(walk_s, out),
+                _ => {}
+            }
+            // Notches are exact multiples: no drift from repeated presses.
+            self.latched[0] = (self.latched[0] / SPEED_NOTCH_M_S).round() * SPEED_NOTCH_M_S;
+            self.latched[1] = (self.latched[1] / SPEED_NOTCH_M_S).round() * SPEED_NOTCH_M_S;
+            self.latched[2] = (self.latched[2] / TURN_NOTCH_RAD_S).round() * TURN_NOTCH_RAD_S;
+            if !self.ended && self.latched != before {
+                let [vx_m_s, vy_m_s, wz_rad_s] = self.latched;
+                let command = VelocityCommand { t_s: walk_s, vx_m_s, vy_m_s, wz_rad_s };
+                out.push(Arrived { command, source: "keyboard" });
+                self.client_last = false;
+                self.watchdog.fed(walk_s, &command);
+            }
+        }
+    }
+
+    fn end(&mut self, walk_s: f64, out: &mut Vec<Arrived>) {
+        self.ended = true;
+        self.latched = [0.0; 3];
+        out.push(Arrived { command: VelocityCommand::stop(walk_s), source: "end" });
+    }
+
+    fn client_commands(&mut self, walk_s: f64, out: &mut Vec<Arrived>) {
+        let Some(clients) = &self.clients else { return };
+        let mut latest = None;
+        for message in clients.try_iter() {
+            match message {
+                Ok(v) => latest = Some(v),
+                Err(why) => {
+                    self.refused += 1;
+                    if self.refused <= REFUSALS_SHOWN {
+                        let line = format!("a Foxglove client's steering message was refused: {why}; the walk goes on");
+                        io::warn(&line);
+                        self.notes.push(line);
+                    }
+                }
+            }
+        }
+        // Of a burst, the latest holds (they are taken at this tick together).
+        if let (Some([vx_m_s, vy_m_s, wz_rad_s]), false) = (latest, self.ended) {
+            let command = VelocityCommand { t_s: walk_s, vx_m_s, vy_m_s, wz_rad_s };
+            out.push(Arrived { command, source: "foxglove" });
+            self.client_last = true;
+            self.watchdog.fed(walk_s, &command);
+        }
+    }
+}
+
+impl Commands for Teleop {
+    fn poll(&mut self, walk_s: f64) -> Vec<Arrived> {
+        let mut out = Vec::new();
+        self.key_commands(walk_s, &mut out);
+        self.client_commands(walk_s, &mut out);
+        if out.is_empty()
+            && self.client_last
+            && let Some(stop) = self.watchdog.poll(walk_s)
+        {
+            out.push(stop);
+            self.client_last = false;
+        }
+        out
+    }
+
+    fn ended(&self) -> bool {
+        self.ended
+    }
+
+    fn notes(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.notes)
+    }
+}
+
+impl Drop for Teleop {
+    fn drop(&mut self) {
+        if self.keys {
+            let _ = crossterm::terminal::disable_raw_mode();
+        }
+        if self.refused > REFUSALS_SHOWN {
+            io::warn(&format!("{} Foxglove steering messages were refused in all", self.refused));
+        }
+    }
+}
