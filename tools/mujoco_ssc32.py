@@ -246,6 +246,8 @@ def main():
     floor = [g for g in range(model.ngeom) if model.geom_contype[g] == FLOOR][0]
     body_geoms = {g for g in range(model.ngeom) if model.geom_contype[g] in (SHIN, TORSO)}
     max_tilt, fell_at, n = 0.0, None, 0
+    # The hip every 0.1 s of the walk: time, x, y (m), heading (rad).
+    path = []
     first_byte_s = None
     created = started = time.perf_counter()
     while not stop:
@@ -302,6 +304,10 @@ def main():
             out_v[k] = v if k not in out_v else out_v[k] + alpha * (v - out_v[k])
             board.pin_v[k] += (1 - math.exp(-dt / BOARD_TAU_S)) * (min(5.0, max(0.0, out_v[k])) - board.pin_v[k])
         if n % 10 == 0:
+            if n % 20 == 0:
+                qw, qx, qy, qz = data.qpos[3:7]
+                yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+                path.append([round(t - (first_byte_s or 0.0), 4), float(data.qpos[0]), float(data.qpos[1]), yaw])
             x, y = data.qpos[4], data.qpos[5]
             tilt = math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y))))
             max_tilt = max(max_tilt, tilt)
@@ -315,6 +321,7 @@ def main():
         "simulated_s": n * dt,
         "bytes_received": board.received,
         "analog_reads": board.queries,
+        "hip_path": path,
     }))
 
 

@@ -60,6 +60,7 @@ bash tools/check_foxglove.sh "$scratch/zmp.mcap"
 bash tools/check_rrd.sh "$kokone" "$scratch/zmp.mcap"
 bash tools/check_keyboard.sh "$kokone" recordings/walk-analytic.mcap
 bash tools/check_live.sh "$kokone"
+bash tools/check_teleop.sh "$kokone"
 bash tools/check_rerun_live.sh "$kokone"
 bash tools/check_rerun_spawn.sh "$kokone"
 bash tools/check_rerun_screenshot.sh "$kokone" recordings/walk-zmp.mcap "$scratch/rerun-walk-zmp.png"

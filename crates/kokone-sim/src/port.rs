@@ -53,6 +53,8 @@ pub struct SimPort {
     planned_hip_travel_m: Option<[f64; 2]>,
     verdict: Option<Verdict>,
     imu: Option<SimImu>,
+    /// Paced to the wall clock from this instant (a live session steered by a person).
+    paced: Option<std::time::Instant>,
 }
 
 impl SimPort {
@@ -105,7 +107,16 @@ impl SimPort {
             records: Vec::new(),
             planned_hip_travel_m: None,
             verdict: None,
+            paced: None,
         })
+    }
+
+    /// The same simulator paced to the wall clock: each wait returns when the wall clock has
+    /// caught up with the simulated one (the physics runs faster than real time), so that a
+    /// person or a client steering it sees it as a robot. Its recordings carry the wall clock.
+    pub fn paced(mut self) -> SimPort {
+        self.paced = Some(std::time::Instant::now());
+        self
     }
 
     /// The physics.
@@ -231,7 +242,7 @@ impl SimPort {
 
 impl Port for SimPort {
     fn name(&self) -> &str {
-        "simulator (virtual clock)"
+        if self.paced.is_some() { "simulator (paced to the wall clock)" } else { "simulator (virtual clock)" }
     }
 
     fn write_bytes(&mut self, bytes: &[u8]) -> Result<(), Ssc32Error> {
@@ -256,10 +267,17 @@ impl Port for SimPort {
     fn wait(&mut self, dt: Duration) {
         self.emulator.wait(dt);
         self.advance_to(self.emulator.now());
+        if let Some(start) = self.paced {
+            let due = start + self.emulator.now();
+            let now = std::time::Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
     }
 
     fn is_real_time(&self) -> bool {
-        false
+        self.paced.is_some()
     }
 
     fn emulator_received(&self) -> Option<Vec<u8>> {

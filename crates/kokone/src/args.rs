@@ -43,6 +43,10 @@ pub struct PortArgs {
     /// session (exit 4).
     #[arg(long, conflicts_with_all = ["pty_emulator", "no_port", "mock"])]
     pub sim: bool,
+    /// With --sim: pace the simulator to the wall clock (a walk steered live, --teleop, is
+    /// seen and steered as a robot); the recording then carries the wall clock.
+    #[arg(long, requires = "sim")]
+    pub sim_real_time: bool,
     /// The simulator's model (with --sim).
     #[command(flatten)]
     pub sim_model: SimArgs,
@@ -176,8 +180,9 @@ impl SimArgs {
 pub enum PortChoice {
     /// An SSC-32: real, emulated or mocked.
     Board(PortSpec),
-    /// The simulated robot, with these flags on top of the robot's defaults.
-    Sim(Box<SimArgs>),
+    /// The simulated robot, with these flags on top of the robot's defaults; paced to the wall
+    /// clock if asked.
+    Sim(Box<SimArgs>, bool),
 }
 
 impl PortChoice {
@@ -186,9 +191,10 @@ impl PortChoice {
         let guard = MotionGuard::new(calibration);
         Ok(match self {
             PortChoice::Board(spec) => kokone_ssc32::open(spec, guard)?,
-            PortChoice::Sim(flags) => {
+            PortChoice::Sim(flags, paced) => {
                 let port =
                     SimPort::new(robot, calibration, flags.options(robot)?).context("the simulator cannot start")?;
+                let port = if *paced { port.paced() } else { port };
                 Transport::new(Box::new(port) as Box<dyn Port>, guard)
             }
         })
@@ -198,7 +204,8 @@ impl PortChoice {
     pub fn recorded_name(&self) -> Option<&'static str> {
         match self {
             PortChoice::Board(PortSpec::Emulator) => Some("emulator (virtual clock)"),
-            PortChoice::Sim(_) => Some("simulator (virtual clock)"),
+            PortChoice::Sim(_, false) => Some("simulator (virtual clock)"),
+            PortChoice::Sim(_, true) => None,
             PortChoice::Board(_) => None,
         }
     }
@@ -208,7 +215,7 @@ impl PortArgs {
     /// The port or simulator asked for, `default` if none was; `None` for `--no-port`.
     pub fn choice(&self, default: PortSpec) -> anyhow::Result<Option<PortChoice>> {
         if self.sim {
-            return Ok(Some(PortChoice::Sim(Box::new(self.sim_model.clone()))));
+            return Ok(Some(PortChoice::Sim(Box::new(self.sim_model.clone()), self.sim_real_time)));
         }
         Ok(self.spec(default).map(PortChoice::Board))
     }

@@ -180,7 +180,7 @@ pub fn stand(robot: &Robot, calibration: &Calibration, args: &StandArgs) -> anyh
     let out = StandOut {
         port: match choice {
             PortChoice::Board(PortSpec::Serial { path, .. }) => path,
-            PortChoice::Sim(_) => "simulator".into(),
+            PortChoice::Sim(..) => "simulator".into(),
             PortChoice::Board(_) => "built-in emulator".into(),
         },
         simulated: t.port().report(),

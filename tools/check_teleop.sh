@@ -1,0 +1,92 @@
+#!/usr/bin/env bash
+# Steering checked with a client no one here wrote and with a real terminal:
+# 1. `kokone walk --gait zmp --teleop --sim --sim-real-time --foxglove`: @foxglove/ws-protocol's
+#    client publishes Twists on /teleop/cmd_vel (a left turn) for 4 s as Foxglove's Teleop
+#    panel does, one malformed message, then falls silent. The simulated robot turns
+#    (/sim/state), the commands are on /cmd/velocity (source foxglove), the malformed message is
+#    refused on /log and the walk goes on, and the watchdog stops the robot within 0.5 s of the
+#    silence.
+# 2. The keyboard in tmux: W twice (2 cm/s ahead), D (turn right), space, x; the walk ends
+#    standing (exit 0), /cmd/velocity has each key's command.
+#   bash tools/check_teleop.sh KOKONE_BINARY
+set -euo pipefail
+kokone=$1
+here="$(cd "$(dirname "$0")" && pwd)"
+if [ ! -d "$here/foxglove/node_modules/@foxglove/ws-protocol" ]; then
+  (cd "$here/foxglove" && npm ci --silent --no-audit --no-fund)
+fi
+scratch=$(mktemp -d)
+session="kokone-teleop-$$"
+trap 'kill $(jobs -p) 2>/dev/null || true; tmux kill-session -t "$session" 2>/dev/null || true; rm -rf "$scratch"' EXIT
+port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
+"$kokone" walk --gait zmp --teleop --sim --sim-real-time --solver analytic --foxglove "127.0.0.1:$port" \
+  --out "$scratch/teleop.mcap" < /dev/null > "$scratch/walk.out" 2> "$scratch/walk.err" &
+walk=$!
+sleep 1.5
+node "$here/foxglove/teleop_client.mjs" "ws://127.0.0.1:$port" --wz 0.3 --for-ms 4000 --linger-ms 2500 > "$scratch/client.json"
+# The walk goes on until stopped: Ctrl-C (its recording keeps everything before).
+kill -INT "$walk"
+wait "$walk" || true
+python3 - "$scratch/teleop.mcap" "$scratch/client.json" <<'PY'
+import json, math, sys
+from mcap.reader import make_reader
+client = json.load(open(sys.argv[2]))
+states, cmds, logs, steps = [], [], [], []
+with open(sys.argv[1], "rb") as f:
+    for _, ch, m in make_reader(f).iter_messages():
+        d = json.loads(m.data)
+        if ch.topic == "/sim/state": states.append(d)
+        elif ch.topic == "/cmd/velocity": cmds.append(d)
+        elif ch.topic == "/log": logs.append(d["message"])
+        elif ch.topic == "/plan/footsteps": steps = d
+def yaw(q):
+    x, y, z, w = q
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+turned = 0.0
+for a, b in zip(states, states[1:]):
+    turned += (yaw(b["hip_orientation_xyzw"]) - yaw(a["hip_orientation_xyzw"]) + math.pi) % (2 * math.pi) - math.pi
+problems = []
+fox = [c for c in cmds if c["source"] == "foxglove"]
+dog = [c for c in cmds if c["source"] == "watchdog"]
+refused = [l for l in logs if "steering message was refused" in l]
+if len(fox) < 20: problems.append(f"{len(fox)} commands from the client on /cmd/velocity, expected about 40")
+if math.degrees(turned) < 20: problems.append(f"the simulated robot turned {math.degrees(turned):.1f}°, expected a left turn")
+if not refused: problems.append("the malformed message is not refused on /log")
+if len(dog) != 1: problems.append(f"{len(dog)} watchdog stops, expected 1")
+silence = dog[0]["t_s"] - fox[-1]["t_s"] if dog and fox else float("nan")
+if not silence <= 0.5: problems.append(f"the watchdog stopped the robot {silence:.2f} s after the last command (limit 0.5 s)")
+last_down = max(s["down_from_s"] for s in steps["footsteps"]) - steps["walk_start_s"] if steps else float("nan")
+after = last_down - fox[-1]["t_s"] if fox else float("nan")
+fell = any(s["body_on_floor"] for s in states)
+if fell: problems.append("the simulated robot fell")
+print(f"teleop: {client['sent']} Twists sent, {len(fox)} taken; turned {math.degrees(turned):.1f}° in kokone-sim; "
+      f"malformed refused ({len(refused)} on /log); watchdog stop {silence:.2f} s after the last command, "
+      f"last footstep down {after:.2f} s after it: " + ("ok" if not problems else "; ".join(problems)))
+sys.exit(1 if problems else 0)
+PY
+
+# 2. The keyboard, in a real terminal.
+tmux new-session -d -s "$session" -x 140 -y 20 \
+  "'$kokone' walk --gait zmp --teleop --sim --sim-real-time --solver analytic --out '$scratch/keys.mcap'; echo \$? > '$scratch/exit'"
+sleep 1.5
+tmux send-keys -t "$session" w; sleep 0.3
+tmux send-keys -t "$session" w; sleep 1.5
+tmux send-keys -t "$session" d; sleep 1.5
+tmux send-keys -t "$session" ' '; sleep 1.0
+tmux send-keys -t "$session" x
+for _ in $(seq 100); do [ -f "$scratch/exit" ] && break; sleep 0.1; done
+python3 - "$scratch/keys.mcap" "$(cat "$scratch/exit" 2>/dev/null || echo none)" <<'PY'
+import json, sys
+from mcap.reader import make_reader
+cmds = []
+with open(sys.argv[1], "rb") as f:
+    for _, ch, m in make_reader(f).iter_messages(topics=["/cmd/velocity"]):
+        cmds.append(json.loads(m.data))
+got = [(c["source"], round(c["vx_m_s"], 3), round(c["wz_rad_s"], 4)) for c in cmds]
+want = [("keyboard", 0.01, 0.0), ("keyboard", 0.02, 0.0), ("keyboard", 0.02, -0.0873), ("keyboard", 0.0, 0.0), ("end", 0.0, 0.0)]
+problems = []
+if sys.argv[2] != "0": problems.append(f"exit {sys.argv[2]}, expected 0 (x ends the walk standing)")
+if got != want: problems.append(f"commands {got}, expected {want}")
+print(f"keyboard teleop: {len(cmds)} commands, exit {sys.argv[2]}: " + ("ok" if not problems else "; ".join(problems)))
+sys.exit(1 if problems else 0)
+PY
