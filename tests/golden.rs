@@ -39,6 +39,13 @@ const GOLDEN: &[(&str, &[&str], i32)] = &[
         0,
     ),
     ("sim-walk-balanced.mcap", &["walk", "--cycles", "1", "--solver", "analytic", "--sim", "--balance"], 0),
+    // Steering (issue 26): the dynamic walk from a command file, a left turn then ahead,
+    // planned tick by tick, the commands on /cmd/velocity.
+    (
+        "walk-steered.mcap",
+        &["walk", "--gait", "zmp", "--commands", "@targets/steer-turn-then-ahead.json", "--solver", "analytic"],
+        0,
+    ),
     (
         "sim-fall-example-3.mcap",
         &["run", "--sim", "--solver", "analytic", "--allow-unstable", "--targets", "@targets/thesis-example-3.json"],

@@ -171,7 +171,6 @@ fn a_square_from_a_command_file_ends_near_its_start_in_the_simulator() {
     let (a, b) = (path[0], *path.last().unwrap());
     let distance = (b.1 - a.1).hypot(b.2 - a.2);
     let heading = (b.3 - a.3 - std::f64::consts::TAU).to_degrees();
-    eprintln!("square: ends {distance:.3} m and {heading:.1}° from its start");
     assert!((b.3 - a.3).to_degrees() > 300.0, "it went round: {:.0}°", (b.3 - a.3).to_degrees());
     assert!(distance < 0.2 && heading.abs() < 10.0, "ends {distance} m and {heading}° from its start");
     std::fs::remove_dir_all(&dir).ok();

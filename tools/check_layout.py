@@ -6,7 +6,9 @@
 - every message path of a Plot or Raw Messages panel (`/topic.field[index]…`) names a topic that
   one of the given recordings has, and its fields resolve in the JSON schema that recording
   stores for the channel (read by the Python `mcap` package), fixed-size arrays within bounds;
-- every topic of the 3D panel is recorded.
+- every topic of the 3D panel is recorded;
+- a Teleop panel publishes on the topic `kokone walk --teleop` takes, often enough for its
+  watchdog, each button a Twist field.
 
     python3 tools/check_layout.py tools/foxglove-layout.json RECORDING.mcap...
 
@@ -18,6 +20,10 @@ import re
 import sys
 
 from mcap.reader import make_reader
+
+TELEOP_TOPIC = "/teleop/cmd_vel"
+WATCHDOG_S = 0.3
+TWIST_FIELDS = {"linear-x", "linear-y", "linear-z", "angular-x", "angular-y", "angular-z"}
 
 TOKEN = re.compile(r"\.(\w+)|\[(\d+|:)\]|\{[^}]*\}")
 
@@ -129,6 +135,17 @@ def main() -> int:
         for topic in cfg.get("topics", {}):
             if topic not in schemas:
                 return fail(f"{panel}: the 3D panel shows {topic}, which no recording given has")
+        if panel.startswith("Teleop!"):
+            # The topic `kokone walk --teleop` takes a client's Twist on, often enough for
+            # its watchdog (--command-timeout-s, 0.3 s by default) not to stop a held button.
+            if cfg.get("topic") != TELEOP_TOPIC:
+                return fail(f"{panel}: publishes on {cfg.get('topic')!r}; kokone takes steering on {TELEOP_TOPIC}")
+            if not 1.0 / cfg.get("publishRate", 1) < WATCHDOG_S:
+                return fail(f"{panel}: {cfg.get('publishRate', 1)} Hz leaves more than kokone's {WATCHDOG_S} s watchdog between messages")
+            for button in ("upButton", "downButton", "leftButton", "rightButton"):
+                b = cfg.get(button, {})
+                if b.get("field") not in TWIST_FIELDS or not isinstance(b.get("value"), (int, float)):
+                    return fail(f"{panel}: {button} {b} is not a Twist field and a number")
     print(f"foxglove layout: {len(config)} panels placed, {paths} message paths resolve in the recordings' schemas (mcap)")
     return 0
 

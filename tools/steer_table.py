@@ -79,6 +79,8 @@ def run_sim(kokone, d, name, file, balance):
 def run_mujoco(kokone, d, name, file, balance, duration_s):
     pty_file = os.path.join(d, name + ".pty")
     out = os.path.join(d, name + "-mj.mcap")
+    if os.path.exists(pty_file):
+        os.remove(pty_file)
     board = subprocess.Popen([sys.executable, os.path.join(HERE, "mujoco_ssc32.py"), "--pty-file", pty_file,
                               "--duration-s", str(duration_s)], stdout=subprocess.PIPE, text=True, env=dict(os.environ, KOKONE=kokone))
     for _ in range(300):
@@ -89,6 +91,8 @@ def run_mujoco(kokone, d, name, file, balance, duration_s):
     subprocess.run([kokone, "walk", "--gait", "zmp", "--solver", "analytic", "--commands", file, *balance, "--port", pty, "--out", out],
                    capture_output=True, text=True)
     v = json.loads(board.communicate(timeout=duration_s + 120)[0])
+    if not v["hip_path"]:
+        raise SystemExit(f"{name}: the MuJoCo board got no session")
     return v["fell"], v["max_tilt_deg"], [tuple(p) for p in v["hip_path"]]
 
 

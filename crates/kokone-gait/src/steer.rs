@@ -463,6 +463,9 @@ fn min_swing_gap_m(robot: &Robot, standing: &Place, from: &Place, to: &Place) ->
         .fold(f64::INFINITY, f64::min)
 }
 
+/// Point masses in the world: where, kg.
+type Masses = Vec<(Point3<f64>, f64)>;
+
 /// One tick of a steered walk.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SteerTick {
@@ -746,7 +749,6 @@ impl<'r> Steer<'r> {
 
     /// The pose with the hip turned `hip_yaw_rad` and placed so that the robot's centre of
     /// mass is over `com_xy_m`; its centre of mass and masses (world).
-    #[allow(clippy::type_complexity, reason = "a private helper's three results")]
     fn place(
         &mut self,
         com_xy_m: [f64; 2],
@@ -755,7 +757,7 @@ impl<'r> Steer<'r> {
         support: Support,
         index: u32,
         phase: &str,
-    ) -> Result<(PlannedPose, Point3<f64>, Vec<(Point3<f64>, f64)>), GaitError> {
+    ) -> Result<(PlannedPose, Point3<f64>, Masses), GaitError> {
         let robot = self.robot;
         let target = Vector3::new(com_xy_m[0], com_xy_m[1], self.com_height_m);
         let (hip, joints, com) = crate::zmp::place_hip(

@@ -281,6 +281,9 @@ pub(crate) fn assess(
     Ok((joints, com))
 }
 
+/// A placed hip: the hip in the world, the legs' joints, the robot's centre of mass (world).
+pub(crate) type Placed = (Isometry3<f64>, [LegJoints; 2], Point3<f64>);
+
 /// The hip at `hip_height_m`, turned by `rotation`, such that the robot's centre of mass is
 /// `com_target`'s (x, y): a few fixed-point steps from the guess `offset` (the hip's offset from
 /// the centre of mass at the tick before), each moving the hip by the remaining gap.
@@ -294,7 +297,7 @@ pub(crate) fn place_hip(
     reference: &[LegJoints; 2],
     offset: Vector3<f64>,
     index: u32,
-) -> Result<(Isometry3<f64>, [LegJoints; 2], Point3<f64>), GaitError> {
+) -> Result<Placed, GaitError> {
     let mut hip = Isometry3::from_parts(
         Translation3::new(com_target.x + offset.x, com_target.y + offset.y, hip_height_m),
         rotation,

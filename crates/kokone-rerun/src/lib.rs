@@ -583,6 +583,15 @@ impl Converter {
                     }
                 }
             }
+            Topic::CmdVelocity => {
+                // A steered walk's command within its limits, held until the next.
+                let c: serde_json::Value = m.decode()?;
+                for (k, entity) in ["cmd/vx_m_s", "cmd/vy_m_s", "cmd/wz_rad_s"].into_iter().enumerate() {
+                    if let Some(v) = c["limited"][k].as_f64() {
+                        stream.log(entity, &rerun::Scalars::single(v)).map_err(rr)?;
+                    }
+                }
+            }
             Topic::TuneBest => {
                 let b: serde_json::Value = m.decode()?;
                 if let Some(v) = b["score"]["objective"].as_f64() {

@@ -216,7 +216,7 @@ pub enum Plan<'a> {
     /// The dynamic walk steered by these commands (the keyboard, a Foxglove client, a file).
     Steered {
         /// The walk.
-        steer: kokone_gait::steer::Steer<'a>,
+        steer: Box<kokone_gait::steer::Steer<'a>>,
         /// Its commands.
         commands: Box<dyn kokone_pipeline::steered::Commands + 'a>,
     },

@@ -278,7 +278,7 @@ fn steered_walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files
         }
     };
     let setup = Setup { balance, teleop: teleop_sender, ..args.session.setup()? };
-    let plan = Plan::Steered { steer, commands };
+    let plan = Plan::Steered { steer: Box::new(steer), commands };
     session::session(robot, calibration, plan, Origin::Steered(params, limits), &setup, files)
 }
 
