@@ -11,12 +11,10 @@
 set -euo pipefail
 kokone=$1
 here="$(cd "$(dirname "$0")" && pwd)"
-if [ ! -d "$here/foxglove/node_modules/@foxglove/ws-protocol" ]; then
-  (cd "$here/foxglove" && npm ci --silent --no-audit --no-fund)
-fi
+source "$here/foxglove/client.sh"
 scratch=$(mktemp -d)
 trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$scratch"' EXIT
-port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
+port=$(free_port)
 walk=(walk --gait zmp --steps 4 --solver analytic --out "$scratch/walk.mcap")
 # Without a viewer, then with one (same output path: the command line is part of the file).
 "$kokone" "${walk[@]}" > /dev/null
@@ -46,7 +44,7 @@ print(f"live: {total} messages on {len(want)} channels received in order, the sa
 sys.exit(1 if problems else 0)
 PY
 # 2. A viewer that hangs: the GA walk records every generation (over 100 000 messages).
-port2=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
+port2=$(free_port)
 start=$(date +%s.%N)
 "$kokone" walk --gait zmp --solver ga --foxglove "127.0.0.1:$port2" --foxglove-wait-s 20 --out "$scratch/stalled.mcap" > /dev/null 2> "$scratch/stalled.err" &
 sleep 0.5
@@ -71,7 +69,7 @@ print(f"live: a viewer that stopped reading: the session took {wall:.1f} s; /log
 sys.exit(1 if problems else 0)
 PY
 # 3. kokone serve: seek to 2 s after the start, play at 4x for 1.5 s.
-port3=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
+port3=$(free_port)
 "$kokone" serve "$scratch/walk.mcap" --foxglove "127.0.0.1:$port3" --duration-s 6 2> "$scratch/serve.err" &
 sleep 0.5
 seek_ns=2000000000

@@ -12,13 +12,11 @@
 set -euo pipefail
 kokone=$1
 here="$(cd "$(dirname "$0")" && pwd)"
-if [ ! -d "$here/foxglove/node_modules/@foxglove/ws-protocol" ]; then
-  (cd "$here/foxglove" && npm ci --silent --no-audit --no-fund)
-fi
+source "$here/foxglove/client.sh"
 scratch=$(mktemp -d)
 session="kokone-teleop-$$"
 trap 'kill $(jobs -p) 2>/dev/null || true; tmux kill-session -t "$session" 2>/dev/null || true; rm -rf "$scratch"' EXIT
-port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
+port=$(free_port)
 "$kokone" walk --gait zmp --teleop --sim --sim-real-time --solver analytic --foxglove "127.0.0.1:$port" \
   --out "$scratch/teleop.mcap" < /dev/null > "$scratch/walk.out" 2> "$scratch/walk.err" &
 walk=$!

@@ -158,44 +158,15 @@ pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files: Fi
     if steered {
         return steered_walk(robot, calibration, args, files);
     }
-    if let (Some(path), Gait::Zmp) = (&args.params, args.gait) {
-        let candidate: kokone_tune::Candidate = crate::tune_cmd::read_json(path, "walk parameters")?;
-        candidate.zmp.validate().with_context(|| format!("{}: the walk's parameters", path.display()))?;
-        if let Some(b) = &candidate.balance {
-            b.validate().with_context(|| format!("{}: the balance parameters", path.display()))?;
-        }
-        let params = candidate.zmp;
-        let walk = kokone_gait::plan_zmp_walk(robot, &params).context("the dynamic walk cannot be planned")?;
-        let dynamic = kokone_pipeline::DynamicWalk::new(robot, &walk, &params);
-        let setup = Setup { dynamic: Some(&dynamic), balance: candidate.balance, ..s.setup()? };
-        return session::session(
-            robot,
-            calibration,
-            Plan::Poses(&walk.poses),
-            Origin::Zmp(params),
-            &setup,
-            files.and_reading(path),
-        );
-    }
     if args.gait == Gait::Zmp {
-        let defaults = ZmpWalkParams::default();
-        let params = ZmpWalkParams {
-            footsteps: FootstepRequest {
-                speed_m_s: args.speed_m_s,
-                steps: args.steps,
-                step_width_m: args.step_width_m,
-                step_time_s: args.step_time_s,
-                double_support_fraction: args.double_support_fraction,
-            },
-            hip_height_m: args.hip_height_m.unwrap_or(defaults.hip_height_m),
-            lift_m: args.foot_lift_m,
-            period_s: args.period_s,
-            r: args.zmp_r,
-            ..defaults
+        let (params, balance) = zmp_params(args)?;
+        let files = match &args.params {
+            Some(path) => files.and_reading(path),
+            None => files,
         };
         let walk = kokone_gait::plan_zmp_walk(robot, &params).context("the dynamic walk cannot be planned")?;
         let dynamic = kokone_pipeline::DynamicWalk::new(robot, &walk, &params);
-        let setup = Setup { dynamic: Some(&dynamic), ..s.setup()? };
+        let setup = Setup { dynamic: Some(&dynamic), balance, ..s.setup()? };
         return session::session(robot, calibration, Plan::Poses(&walk.poses), Origin::Zmp(params), &setup, files);
     }
     let params = WalkParams {
@@ -236,7 +207,6 @@ fn zmp_params(args: &WalkArgs) -> anyhow::Result<(ZmpWalkParams, Option<kokone_b
         r: args.zmp_r,
         ..defaults
     };
-    params.validate().context("the dynamic walk's parameters")?;
     Ok((params, None))
 }
 
