@@ -8,8 +8,9 @@
 //! down, if any. The footsteps: at the start of each step the swinging foot's target is placed
 //! from the standing foot by the command held for a step (`vx·T` ahead; sideways and turning
 //! only by the foot on the side the robot moves to, `2·vy·T` and `2·ωz·T`, the other foot
-//! closing up beside it, so the feet never cross), widened until the soles keep
-//! [`MIN_FOOT_GAP_M`] apart seen from above through the whole swing. The ZMP reference is the
+//! closing up beside it, so the feet never cross), widened until the soles keep the stance's
+//! gap apart seen from above through the whole swing (a turning foot's toe or heel would come
+//! closer; at least [`MIN_FOOT_GAP_M`]). The ZMP reference is the
 //! standing sole's centre (moving there during each double support) and the preview controller
 //! looks [`ZmpWalkParams::preview_s`] ahead over the footsteps the command would give if it
 //! held: when it changes, the steps not yet begun are planned again and the centre of mass, a
@@ -291,6 +292,9 @@ struct Timing {
     double: u64,
     delay: u64,
     width_m: f64,
+    /// The least gap between the soles from above: the stance's (width less a sole's), or
+    /// [`MIN_FOOT_GAP_M`] if that is less.
+    gap_m: f64,
     lift_m: f64,
     step_s: f64,
 }
@@ -407,7 +411,7 @@ impl Gait {
         // Widen until the soles keep apart through the whole swing.
         let mut to = goal.then([0.0, s * timing.width_m / 2.0, 0.0]);
         let mut widened = 0.0;
-        while widened < MAX_WIDENING_M && min_swing_gap_m(robot, &standing, &from, &to) < MIN_FOOT_GAP_M {
+        while widened < MAX_WIDENING_M && min_swing_gap_m(robot, &standing, &from, &to) < timing.gap_m - 1e-9 {
             widened += 0.001;
             to = goal.then([0.0, s * (timing.width_m / 2.0 + widened), 0.0]);
         }
@@ -528,6 +532,7 @@ impl<'r> Steer<'r> {
             double: double as u64,
             delay: (limits.start_delay_s / params.period_s).round() as u64,
             width_m: f.step_width_m,
+            gap_m: (f.step_width_m - robot.description().foot.width_m).max(MIN_FOOT_GAP_M),
             lift_m: params.lift_m,
             step_s: f.step_time_s,
         };
@@ -806,7 +811,7 @@ mod tests {
     /// Walks a command script (each command from its `t_s`) until `end_s`, then until at rest.
     fn walk(commands: &[VelocityCommand], end_s: f64) -> Vec<SteerTick> {
         let robot = Box::leak(Box::new(Robot::kokone()));
-        let mut steer = Steer::new(robot, &ZmpWalkParams::default(), &SteerLimits::default()).unwrap();
+        let mut steer = Steer::new(robot, &ZmpWalkParams::steered(), &SteerLimits::default()).unwrap();
         let mut next = 0;
         let mut ticks = Vec::new();
         loop {
@@ -841,7 +846,8 @@ mod tests {
             let p = &t.pose;
             let gap =
                 gap_m(&sole_corners(&robot, &p.world_from_right_foot), &sole_corners(&robot, &p.world_from_left_foot));
-            assert!(gap >= MIN_FOOT_GAP_M - 1e-9, "pose {} ({}): soles {gap} m apart", p.index, p.phase);
+            // The stance's 5 mm (the soles 4 cm wide, 4.5 cm apart).
+            assert!(gap >= 0.005 - 1e-9, "pose {} ({}): soles {gap} m apart", p.index, p.phase);
             let hip = yaw_of(&p.world_from_hip);
             for foot in [&p.world_from_right_foot, &p.world_from_left_foot] {
                 assert!(wrap(yaw_of(foot) - hip).abs() < 0.3, "pose {}: a foot turned from the hip", p.index);

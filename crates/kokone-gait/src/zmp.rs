@@ -63,6 +63,16 @@ impl Default for ZmpWalkParams {
     }
 }
 
+impl ZmpWalkParams {
+    /// The steered walk's defaults ([`crate::steer::Steer`]): the dynamic walk's with the hip
+    /// 8 mm lower (2 cm below standing, the knees more bent): measured (BENCHMARKS.md,
+    /// "Steering"), at 0.208 m sideways steps of 2 cm/s fall open loop in kokone-sim, at 0.200 m
+    /// every steered walk of the table stands open loop.
+    pub fn steered() -> Self {
+        ZmpWalkParams { hip_height_m: 0.200, ..ZmpWalkParams::default() }
+    }
+}
+
 /// One control tick of the dynamic walk (`/plan/zmp`, `/plan/com`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ZmpTick {

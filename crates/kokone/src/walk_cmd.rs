@@ -89,7 +89,8 @@ pub struct WalkArgs {
     /// Foot lift, metres.
     #[arg(long, default_value_t = 0.01)]
     foot_lift_m: f64,
-    /// Hip height while walking, metres (default: 1 cm below the standing height).
+    /// Hip height while walking, metres (default: 1 cm below the standing height; a steered
+    /// walk's 2 cm below).
     #[arg(long)]
     hip_height_m: Option<f64>,
     /// Sideways hip sway over the support foot, metres (default: automatic, CoM over the sole).
@@ -192,7 +193,9 @@ fn zmp_params(args: &WalkArgs) -> anyhow::Result<(ZmpWalkParams, Option<kokone_b
         }
         return Ok((candidate.zmp, candidate.balance));
     }
-    let defaults = ZmpWalkParams::default();
+    // A steered walk's own defaults (the hip lower).
+    let defaults =
+        if args.commands.is_some() || args.teleop { ZmpWalkParams::steered() } else { ZmpWalkParams::default() };
     let params = ZmpWalkParams {
         footsteps: FootstepRequest {
             speed_m_s: args.speed_m_s,
