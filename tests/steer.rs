@@ -172,6 +172,8 @@ fn a_square_from_a_command_file_ends_near_its_start_in_the_simulator() {
     let distance = (b.1 - a.1).hypot(b.2 - a.2);
     let heading = (b.3 - a.3 - std::f64::consts::TAU).to_degrees();
     assert!((b.3 - a.3).to_degrees() > 300.0, "it went round: {:.0}°", (b.3 - a.3).to_degrees());
-    assert!(distance < 0.2 && heading.abs() < 10.0, "ends {distance} m and {heading}° from its start");
+    // The aim: within 10 cm and 10° of its start (open loop: the drift of the hip while walking
+    // ahead and a few degrees per turn are all it has to lose).
+    assert!(distance < 0.1 && heading.abs() < 10.0, "ends {distance} m and {heading}° from its start");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -5,7 +5,8 @@ and closed loop (--balance): did it stand, the speeds reached over each command'
 where it ended. kokone-sim's figures come from /sim/state (tools/steer_figures.py), MuJoCo's
 from its own hip path.
 
-    tools/steer_table.py --kokone PATH [--cases turn,forward,...] [--engines sim,mujoco]
+    tools/steer_table.py --kokone PATH [--cases NAME,…] [--engines sim,mujoco] [--loops open,closed]
+                         [--hip-height-m H]
 """
 import argparse, json, math, os, subprocess, sys, tempfile, time
 
@@ -101,6 +102,8 @@ def main():
     ap.add_argument("--kokone", default=os.environ.get("KOKONE", "kokone"))
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--engines", default="sim,mujoco")
+    ap.add_argument("--loops", default="open,closed")
+    ap.add_argument("--hip-height-m", help="the walk's hip height (default: the steered walk's)")
     a = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as d:
@@ -110,6 +113,10 @@ def main():
             json.dump([{"t_s": c[0], "vx_m_s": c[1], "vy_m_s": c[2], "wz_rad_s": c[3]} for c in commands], open(file, "w"))
             for engine in a.engines.split(","):
                 for loop, balance in (("open", []), ("closed", ["--balance"])):
+                    if loop not in a.loops.split(","):
+                        continue
+                    if a.hip_height_m:
+                        balance = balance + ["--hip-height-m", a.hip_height_m]
                     if engine == "sim":
                         fell, tilt, path = run_sim(a.kokone, d, "s", file, balance)
                     else:

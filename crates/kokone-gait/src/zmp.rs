@@ -65,11 +65,12 @@ impl Default for ZmpWalkParams {
 
 impl ZmpWalkParams {
     /// The steered walk's defaults ([`crate::steer::Steer`]): the dynamic walk's with the hip
-    /// 8 mm lower (2 cm below standing, the knees more bent): measured (BENCHMARKS.md,
-    /// "Steering"), at 0.208 m sideways steps of 2 cm/s fall open loop in kokone-sim, at 0.200 m
-    /// every steered walk of the table stands open loop.
+    /// 4 mm lower (1.4 cm below standing, the knees more bent). Measured (BENCHMARKS.md,
+    /// "Steering"): at 0.208 m sideways steps of 2 cm/s fall open loop in kokone-sim; at 0.200 m
+    /// the forward walk falls open loop in MuJoCo; at 0.204 m every 6 s walk of the table stands
+    /// open loop in both engines.
     pub fn steered() -> Self {
-        ZmpWalkParams { hip_height_m: 0.200, ..ZmpWalkParams::default() }
+        ZmpWalkParams { hip_height_m: 0.204, ..ZmpWalkParams::default() }
     }
 }
 

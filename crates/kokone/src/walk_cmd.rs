@@ -90,7 +90,7 @@ pub struct WalkArgs {
     #[arg(long, default_value_t = 0.01)]
     foot_lift_m: f64,
     /// Hip height while walking, metres (default: 1 cm below the standing height; a steered
-    /// walk's 2 cm below).
+    /// walk's 1.4 cm below).
     #[arg(long)]
     hip_height_m: Option<f64>,
     /// Sideways hip sway over the support foot, metres (default: automatic, CoM over the sole).
