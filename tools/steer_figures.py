@@ -4,7 +4,7 @@ what was asked (/cmd/velocity), what the simulated robot did (/sim/state: the hi
 heading, from the start to the end and over the steady part of each command), and the verdict
 (/sim/verdict). Prints one JSON object; exits 1 if the robot fell.
 
-    tools/steer_figures.py RECORDING.mcap [--steady-from-s 1.5]
+    tools/steer_figures.py RECORDING.mcap [--steady-from-s 1.5] [--stride-s 0.6]
 
 `steady-from-s`: the part of each command's time the rates are measured over starts this long
 after the command (the speeds rise per step and the first step waits half a second).
@@ -34,6 +34,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("recording")
     ap.add_argument("--steady-from-s", type=float, default=1.5)
+    ap.add_argument("--stride-s", type=float, default=0.6, help="two steps: the speeds are measured over whole strides")
     a = ap.parse_args()
     states, commands, verdict, walk_start_s = [], [], None, None
     with open(a.recording, "rb") as f:
@@ -62,7 +63,9 @@ def main():
         end = walk_start_s + commands[i + 1]["t_s"] if i + 1 < len(commands) else t[-1]
         if end - start <= a.steady_from_s + 0.5 or not any(c["limited"]):
             continue
-        k0, k1 = at(start + a.steady_from_s), at(end)
+        # Whole strides (two steps): the hip's sway from side to side each step cancels.
+        strides = math.floor((end - start - a.steady_from_s) / a.stride_s + 1e-9)
+        k0, k1 = at(start + a.steady_from_s), at(start + a.steady_from_s + strides * a.stride_s)
         dt = t[k1] - t[k0]
         # The travel in the hip's heading frame at the segment's start.
         h = yaw[k0]

@@ -12,6 +12,9 @@ import argparse, json, math, os, subprocess, sys, tempfile, time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 STEADY_FROM_S = 1.5
+# The speeds are measured over whole strides (two steps of 0.3 s): the hip sways a centimetre
+# or two from side to side each step, and a window that ends half a stride off adds that sway.
+STRIDE_S = 0.6
 LOWER_S = 1.0  # the hip lowered before the walk (ZmpWalkParams::default().lower_s)
 
 
@@ -49,7 +52,8 @@ def figures(path, commands):
         end = LOWER_S + commands[i + 1][0] if i + 1 < len(commands) else path[-1][0]
         if end - start <= STEADY_FROM_S + 0.5 or not any(c[1:]):
             continue
-        k0, k1 = at(start + STEADY_FROM_S), at(end)
+        strides = math.floor((end - start - STEADY_FROM_S) / STRIDE_S + 1e-9)
+        k0, k1 = at(start + STEADY_FROM_S), at(start + STEADY_FROM_S + strides * STRIDE_S)
         dt = path[k1][0] - path[k0][0]
         h = yaws[k0]
         dx, dy = path[k1][1] - path[k0][1], path[k1][2] - path[k0][2]
