@@ -109,14 +109,15 @@ pub struct SteerLimits {
 
 impl Default for SteerLimits {
     /// Measured (BENCHMARKS.md, "Steering"): 5 cm/s forward (the dynamic walk's), 3 cm/s
-    /// backward, 2.5 cm/s sideways, 20°/s turning; speeds rise by at most 0.1 m/s² and
+    /// backward, 2 cm/s sideways (at 2.5 cm/s the walk falls open loop in kokone-sim), 20°/s
+    /// turning; speeds rise by at most 0.1 m/s² and
     /// 0.6 rad/s² (3 cm/s and 10°/s a 0.3 s step; they fall at once); the first step 0.5 s after
     /// the first command.
     fn default() -> Self {
         SteerLimits {
             max_forward_m_s: 0.05,
             max_backward_m_s: 0.03,
-            max_sideways_m_s: 0.025,
+            max_sideways_m_s: 0.02,
             max_turn_rad_s: 20f64.to_radians(),
             max_acceleration_m_s2: 0.1,
             max_turn_acceleration_rad_s2: 0.6,
