@@ -5,7 +5,7 @@
 #    panel does, one malformed message, then falls silent. The simulated robot turns
 #    (/sim/state), the commands are on /cmd/velocity (source foxglove), the malformed message is
 #    refused on /log and the walk goes on, and the watchdog stops the robot within 0.5 s of the
-#    silence.
+#    silence; a Ctrl-C then ends the walk standing (exit 0).
 # 2. The keyboard in tmux: W twice (2 cm/s ahead), D (turn right), space, x; the walk ends
 #    standing (exit 0), /cmd/velocity has each key's command.
 #   bash tools/check_teleop.sh KOKONE_BINARY
@@ -22,10 +22,11 @@ port=$(free_port)
 walk=$!
 sleep 1.5
 node "$here/foxglove/teleop_client.mjs" "ws://127.0.0.1:$port" --wz 0.3 --for-ms 4000 --linger-ms 2500 > "$scratch/client.json"
-# The walk goes on until stopped: Ctrl-C (its recording keeps everything before).
+# The walk goes on until stopped: a first Ctrl-C (SIGINT) ends it standing, exit 0.
 kill -INT "$walk"
-wait "$walk" || true
-python3 - "$scratch/teleop.mcap" "$scratch/client.json" <<'PY'
+code=0
+wait "$walk" || code=$?
+python3 - "$scratch/teleop.mcap" "$scratch/client.json" "$code" <<'PY'
 import json, math, sys
 from mcap.reader import make_reader
 client = json.load(open(sys.argv[2]))
@@ -57,9 +58,11 @@ last_down = max(s["down_from_s"] for s in steps["footsteps"]) - steps["walk_star
 after = last_down - fox[-1]["t_s"] if fox else float("nan")
 fell = any(s["body_on_floor"] for s in states)
 if fell: problems.append("the simulated robot fell")
+if sys.argv[3] != "0": problems.append(f"exit {sys.argv[3]} after Ctrl-C, expected 0 (the walk ends standing)")
+if not cmds or cmds[-1]["source"] != "end": problems.append("the last command is not the end the Ctrl-C asked for")
 print(f"teleop: {client['sent']} Twists sent, {len(fox)} taken; turned {math.degrees(turned):.1f}° in kokone-sim; "
       f"malformed refused ({len(refused)} on /log); watchdog stop {silence:.2f} s after the last command, "
-      f"last footstep down {after:.2f} s after it: " + ("ok" if not problems else "; ".join(problems)))
+      f"last footstep down {after:.2f} s after it; Ctrl-C ended it standing (exit {sys.argv[3]}): " + ("ok" if not problems else "; ".join(problems)))
 sys.exit(1 if problems else 0)
 PY
 

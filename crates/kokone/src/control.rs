@@ -195,3 +195,46 @@ impl Control for CliControl {
         self.bar.inc(1);
     }
 }
+
+/// A live-steered walk's control: the first Ctrl-C or SIGTERM does not interrupt the walk (a
+/// robot stopped mid-stride stands on one foot) but asks its command source to end it standing
+/// (`ending`, which [`crate::teleop::Teleop`] polls); a second one interrupts.
+pub struct EndStanding {
+    inner: CliControl,
+    stop: Arc<AtomicBool>,
+    ending: Arc<AtomicBool>,
+}
+
+impl EndStanding {
+    /// `inner` with the first stop turned into `ending`.
+    pub fn new(inner: CliControl, ending: Arc<AtomicBool>) -> anyhow::Result<EndStanding> {
+        Ok(EndStanding { inner, stop: stop_flag()?, ending })
+    }
+}
+
+impl Control for EndStanding {
+    fn should_stop(&mut self) -> bool {
+        if !self.inner.should_stop() {
+            return false;
+        }
+        if self.ending.swap(true, Ordering::SeqCst) {
+            return true;
+        }
+        // The first: the walk ends standing; the flag is down again for a second one.
+        self.stop.store(false, Ordering::SeqCst);
+        io::info("stopping: the walk ends standing (Ctrl-C again interrupts it)");
+        false
+    }
+
+    fn generation(&mut self, r: &GenerationReport) {
+        self.inner.generation(r);
+    }
+
+    fn pose_done(&mut self, pose: &PlannedPose) {
+        self.inner.pose_done(pose);
+    }
+
+    fn frame_sent(&mut self) {
+        self.inner.frame_sent();
+    }
+}

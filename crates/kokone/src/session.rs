@@ -219,6 +219,9 @@ pub enum Plan<'a> {
         steer: Box<kokone_gait::steer::Steer<'a>>,
         /// Its commands.
         commands: Box<dyn kokone_pipeline::steered::Commands + 'a>,
+        /// Raised by the first Ctrl-C: the commands end the walk standing (a live source);
+        /// `None`: Ctrl-C interrupts (a script).
+        ending: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     },
 }
 
@@ -311,12 +314,22 @@ pub fn session(
     if let Some(d) = s.dynamic {
         session.record_dynamic_walk(d.clone());
     }
-    let mut control = CliControl::new(plan.len() as u64, "poses", s.progress, false)?;
+    // Each control is dropped (its progress bar cleared) before the summary is printed.
+    let control = CliControl::new(plan.len() as u64, "poses", s.progress, false)?;
     let result = match plan {
-        Plan::Poses(poses) => session.run(poses, None, &mut control),
-        Plan::Steered { mut steer, mut commands } => session.run_steered(&mut steer, commands.as_mut(), &mut control),
+        Plan::Poses(poses) => {
+            let mut control = control;
+            session.run(poses, None, &mut control)
+        }
+        Plan::Steered { mut steer, mut commands, ending: Some(ending) } => {
+            let mut control = crate::control::EndStanding::new(control, ending)?;
+            session.run_steered(&mut steer, commands.as_mut(), &mut control)
+        }
+        Plan::Steered { mut steer, mut commands, ending: None } => {
+            let mut control = control;
+            session.run_steered(&mut steer, commands.as_mut(), &mut control)
+        }
     };
-    drop(control);
     end_live(&mut session, live)?;
     let counts = session.counts().clone();
     let (_, transport) = session.finish().with_context(|| format!("cannot finish {}", out_path.display()))?;

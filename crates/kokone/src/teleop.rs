@@ -4,7 +4,8 @@
 //!
 //! The keys latch a velocity (each press moves it one notch; the terminal is always there, so
 //! the keyboard needs no watchdog): W/S or ↑/↓ forward and back by 1 cm/s, A/D or ←/→ turn by
-//! 5°/s, Q/E sideways by 1 cm/s, space stops, Esc, x or Ctrl-C end the walk standing. A client
+//! 5°/s, Q/E sideways by 1 cm/s, space stops, Esc, x or Ctrl-C end the walk standing (a Ctrl-C
+//! or SIGTERM from outside too; a second one interrupts it). A client
 //! may go away without a word: its last command holds only `timeout_s`, then the watchdog stops
 //! the robot. A client's message that is not a Twist is refused (said on stderr, counted) and
 //! the walk goes on.
@@ -36,6 +37,8 @@ pub struct Teleop {
     /// The last command came from a client (the watchdog's to stop).
     client_last: bool,
     ended: bool,
+    /// Raised by the first Ctrl-C or SIGTERM ([`crate::control::EndStanding`]): end standing.
+    ending: std::sync::Arc<std::sync::atomic::AtomicBool>,
     refused: u64,
     /// Refusals for `/log`, not yet taken.
     notes: Vec<String>,
@@ -69,6 +72,7 @@ impl Teleop {
             watchdog: Watchdog::new(timeout_s),
             client_last: false,
             ended: false,
+            ending: std::sync::Arc::default(),
             refused: 0,
             notes: Vec::new(),
         };
@@ -115,6 +119,11 @@ impl Teleop {
         out.push(Arrived { command: VelocityCommand::stop(walk_s), source: "end" });
     }
 
+    /// The flag a first Ctrl-C raises to end the walk standing.
+    pub fn ending(&self) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+        std::sync::Arc::clone(&self.ending)
+    }
+
     fn client_commands(&mut self, walk_s: f64, out: &mut Vec<Arrived>) {
         let Some(clients) = &self.clients else { return };
         let mut latest = None;
@@ -144,6 +153,9 @@ impl Teleop {
 impl Commands for Teleop {
     fn poll(&mut self, walk_s: f64) -> Vec<Arrived> {
         let mut out = Vec::new();
+        if !self.ended && self.ending.load(std::sync::atomic::Ordering::SeqCst) {
+            self.end(walk_s, &mut out);
+        }
         self.key_commands(walk_s, &mut out);
         self.client_commands(walk_s, &mut out);
         if out.is_empty()

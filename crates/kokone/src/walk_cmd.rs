@@ -113,7 +113,8 @@ pub struct WalkArgs {
     #[arg(long, value_name = "FILE", conflicts_with_all = ["speed_m_s", "steps", "teleop"])]
     commands: Option<PathBuf>,
     /// Dynamic walk, steered live: W/S (↑/↓) forward and back, A/D (←/→) turn, Q/E sideways,
-    /// space stops, Esc or x ends the walk standing; and, with --foxglove, Foxglove's Teleop
+    /// space stops, Esc or x ends the walk standing (so does a first Ctrl-C; a second
+    /// interrupts it); and, with --foxglove, Foxglove's Teleop
     /// panel (a Twist as JSON on /teleop/cmd_vel). A client's commands stop after
     /// --command-timeout-s of silence.
     #[arg(long, conflicts_with_all = ["speed_m_s", "steps"])]
@@ -235,6 +236,7 @@ fn steered_walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files
     }
     let steer = kokone_gait::steer::Steer::new(robot, &params, &limits).context("the steered walk cannot start")?;
     let mut teleop_sender = None;
+    let mut ending = None;
     let commands: Box<dyn kokone_pipeline::steered::Commands> = match &args.commands {
         Some(path) => {
             files = files.and_reading(path);
@@ -247,11 +249,12 @@ fn steered_walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files
         None => {
             let (teleop, sender) = crate::teleop::Teleop::start(args.session.live.foxglove.is_some(), timeout)?;
             teleop_sender = sender;
+            ending = Some(teleop.ending());
             Box::new(teleop)
         }
     };
     let setup = Setup { balance, teleop: teleop_sender, ..args.session.setup()? };
-    let plan = Plan::Steered { steer: Box::new(steer), commands };
+    let plan = Plan::Steered { steer: Box::new(steer), commands, ending };
     session::session(robot, calibration, plan, Origin::Steered(params, limits), &setup, files)
 }
 
