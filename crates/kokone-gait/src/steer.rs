@@ -3,17 +3,18 @@
 //! OP3 walking module take it), planned one control tick at a time so that a command that
 //! changes during the walk re-plans from the next step.
 //!
-//! [`Steer`] is a pure state machine: each [`Steer::tick`] takes the latest command (or none,
-//! "as before") and gives the tick's [`PlannedPose`] and [`ZmpTick`], and the footstep it put
-//! down, if any. The footsteps: at the start of each step the swinging foot's target is placed
-//! from the standing foot by the command held for a step (`vx·T` ahead; sideways and turning
-//! only by the foot on the side the robot moves to, `2·vy·T` and `2·ωz·T`, the other foot
-//! closing up beside it, so the feet never cross), widened until the soles keep the stance's
-//! gap apart seen from above through the whole swing (a turning foot's toe or heel would come
-//! closer; at least [`MIN_FOOT_GAP_M`]). The ZMP reference is the
-//! standing sole's centre (moving there during each double support) and the preview controller
-//! looks [`ZmpWalkParams::preview_s`] ahead over the footsteps the command would give if it
-//! held: when it changes, the steps not yet begun are planned again and the centre of mass, a
+//! [`Steer`] is a pure state machine: [`Steer::command`] takes a new command (held until the
+//! next), each [`Steer::tick`] gives the tick's [`PlannedPose`] and [`ZmpTick`], and the
+//! footstep it put down, if any. The footsteps: at the start of each step the walk's centre
+//! line moves by the command held for a step (`vx·T` ahead; sideways and turning only on the
+//! steps of the foot on the side the robot moves to, `2·vy·T` and `2·ωz·T`, the other foot
+//! closing up beside it, so the feet never cross), and the swinging foot goes beside it, widened
+//! until the soles keep the stance's gap seen from above through the whole swing (a turning
+//! foot's toe or heel would come closer; at least [`MIN_FOOT_GAP_M`]; a widening does not move
+//! the line, so it never adds up). The ZMP reference is the standing sole's centre (moving
+//! there during each double support) and the preview controller looks
+//! [`ZmpWalkParams::preview_s`] ahead over the footsteps the command would give if it held:
+//! when it changes, the steps not yet begun are planned again and the centre of mass, a
 //! continuous state, follows the new reference without a jolt.
 //!
 //! The command is first limited ([`SteerLimits`]: each speed, their sum as shares of their
