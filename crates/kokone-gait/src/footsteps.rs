@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::GaitError;
 use kokone_model::{Robot, Side};
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 /// What the user asks of the walk (in a file, every field has a default).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -83,8 +83,23 @@ pub struct Footstep {
 /// The foot frame, level and facing forward, whose sole centre is at `sole_centre_m` (x, y on
 /// the floor, z its height above it): where a footstep's foot is.
 pub fn world_from_foot(robot: &Robot, sole_centre_m: [f64; 3]) -> Isometry3<f64> {
+    world_from_foot_turned(robot, sole_centre_m, 0.0)
+}
+
+/// The foot frame whose sole centre is at `sole_centre_m` (z: its height above the floor),
+/// level, turned `yaw_rad` about the vertical through the sole centre.
+pub fn world_from_foot_turned(robot: &Robot, sole_centre_m: [f64; 3], yaw_rad: f64) -> Isometry3<f64> {
     let sole = robot.description().foot.sole_centre_in_foot_m;
-    Isometry3::translation(sole_centre_m[0] - sole[0], sole_centre_m[1] - sole[1], sole_centre_m[2])
+    let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_rad);
+    Isometry3::from_parts(Translation3::new(sole_centre_m[0], sole_centre_m[1], sole_centre_m[2]), turn)
+        * Isometry3::translation(-sole[0], -sole[1], 0.0)
+}
+
+/// The minimum-jerk profile `10τ³ − 15τ⁴ + 6τ⁵` at `tau` (clamped to [0, 1]): 0 to 1 with zero
+/// velocity and acceleration at both ends.
+pub fn min_jerk(tau: f64) -> f64 {
+    let t = tau.clamp(0.0, 1.0);
+    t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
 }
 
 /// Time on both feet before the first step and after the last: the preview controller starts
@@ -173,7 +188,7 @@ pub fn zmp_reference(request: &FootstepRequest, steps: &[Footstep], total_s: f64
 /// the velocity is zero at lift-off and touch-down.
 pub fn swing_foot(from: [f64; 2], to: [f64; 2], lift_m: f64, tau: f64) -> [f64; 3] {
     let t = tau.clamp(0.0, 1.0);
-    let s = t * t * t * (10.0 - 15.0 * t + 6.0 * t * t);
+    let s = min_jerk(t);
     let z = 64.0 * (t * (1.0 - t)).powi(3) * lift_m;
     [from[0] + s * (to[0] - from[0]), from[1] + s * (to[1] - from[1]), z]
 }

@@ -25,12 +25,13 @@
 
 use kokone_model::frames::Support;
 use kokone_model::{LegJoints, Robot, Side};
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::clearance::gap_m;
-use crate::footsteps::{Footstep, swing_foot};
+use crate::footsteps::{Footstep, min_jerk, swing_foot, world_from_foot_turned};
 use crate::preview::{self, PreviewGains, PreviewParams};
+use crate::stability::sole_corners;
 use crate::stability::{signed_margin, support_polygon};
 use crate::walk::MIN_FOOT_GAP_M;
 use crate::{GaitError, PlannedPose, Stability, ZmpTick, ZmpWalkParams};
@@ -77,10 +78,16 @@ impl VelocityCommand {
     }
 }
 
-/// Checks a command script: every command meaningful, their times in order.
+/// The latest time a command script may give, s: a million 20 ms ticks, the longest dynamic
+/// walk (`ZmpWalkParams::validate`), so that no script walks without end on a virtual clock.
+pub const MAX_SCRIPT_S: f64 = 20_000.0;
+
+/// Checks a command script: every command meaningful, their times in order and within
+/// [`MAX_SCRIPT_S`].
 pub fn validate_commands(commands: &[VelocityCommand]) -> Result<(), GaitError> {
     for c in commands {
         c.validate()?;
+        GaitError::check_parameter("t_s", c.t_s, c.t_s <= MAX_SCRIPT_S, "a time of at most 20000 s")?;
     }
     for pair in commands.windows(2) {
         GaitError::check_parameter("t_s", pair[1].t_s, pair[1].t_s >= pair[0].t_s, "times that do not go back")?;
@@ -192,20 +199,9 @@ impl Place {
 
     /// The sole's corners on the floor for a sole centred here.
     fn sole(&self, robot: &Robot) -> [[f64; 2]; 4] {
-        let foot = &robot.description().foot;
-        let (hx, hy) = (foot.length_m / 2.0, foot.width_m / 2.0);
-        let (s, c) = self.yaw_rad.sin_cos();
-        [(hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy)]
-            .map(|(dx, dy)| [self.position_m[0] + c * dx - s * dy, self.position_m[1] + s * dx + c * dy])
+        let foot = world_from_foot_turned(robot, [self.position_m[0], self.position_m[1], 0.0], self.yaw_rad);
+        sole_corners(robot, &foot)
     }
-}
-
-/// The foot frame whose sole centre is at `sole_centre_m` (z: its height above the floor),
-/// level, turned `yaw_rad` about the vertical through the sole centre.
-pub fn world_from_foot_turned(robot: &Robot, sole_centre_m: [f64; 3], yaw_rad: f64) -> Isometry3<f64> {
-    let sole = robot.description().foot.sole_centre_in_foot_m;
-    Isometry3::from_parts(Translation3::new(sole_centre_m[0], sole_centre_m[1], sole_centre_m[2]), yaw(yaw_rad))
-        * Isometry3::translation(-sole[0], -sole[1], 0.0)
 }
 
 fn yaw(angle_rad: f64) -> UnitQuaternion<f64> {
@@ -360,7 +356,7 @@ impl Gait {
             if local >= timing.double {
                 let tau = (local - timing.double) as f64 / (timing.step - timing.double) as f64;
                 let p = swing_foot(s.from.position_m, s.to.position_m, timing.lift_m, tau);
-                let u = smooth(tau);
+                let u = min_jerk(tau);
                 let yaw_rad = s.from.yaw_rad + u * wrap(s.to.yaw_rad - s.from.yaw_rad);
                 // Off the floor once it has left; on it again as it lands.
                 feet[index(s.side)] = (p, yaw_rad);
@@ -386,7 +382,7 @@ impl Gait {
                 want
             } else if want * now < 0.0 {
                 // Reversing: through 0 first.
-                0.0f64.clamp(-rise[i], rise[i])
+                0.0
             } else {
                 now + (want - now).clamp(-rise[i], rise[i])
             };
@@ -448,18 +444,13 @@ impl Gait {
     }
 }
 
-fn smooth(tau: f64) -> f64 {
-    let t = tau.clamp(0.0, 1.0);
-    t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
-}
-
 /// The smallest gap between the standing sole and the swinging one along its swing (from
 /// above), sampled.
 fn min_swing_gap_m(robot: &Robot, standing: &Place, from: &Place, to: &Place) -> f64 {
     let fixed = standing.sole(robot);
     (0..=16)
         .map(|i| {
-            let u = smooth(f64::from(i) / 16.0);
+            let u = min_jerk(f64::from(i) / 16.0);
             let p = Place {
                 position_m: lerp(from.position_m, to.position_m, u),
                 yaw_rad: from.yaw_rad + u * wrap(to.yaw_rad - from.yaw_rad),
@@ -808,7 +799,6 @@ impl<'r> Steer<'r> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::stability::sole_corners;
 
     /// Walks a command script (each command from its `t_s`) until `end_s`, then until at rest.
     fn walk(commands: &[VelocityCommand], end_s: f64) -> Vec<SteerTick> {
@@ -949,6 +939,7 @@ mod tests {
         assert_eq!(l.clamp([0.02, 0.01, 0.0]), [0.02, 0.01, 0.0]);
         assert!(validate_commands(&[cmd(1.0, 0.0, 0.0, 0.0), cmd(0.5, 0.0, 0.0, 0.0)]).is_err());
         assert!(validate_commands(&[cmd(0.0, f64::INFINITY, 0.0, 0.0)]).is_err());
+        assert!(validate_commands(&[cmd(0.0, 0.05, 0.0, 0.0), cmd(1e9, 0.0, 0.0, 0.0)]).is_err());
         let bad = SteerLimits { max_turn_rad_s: -1.0, ..l };
         let robot = Robot::kokone();
         assert!(

@@ -309,7 +309,8 @@ impl DynamicWalk {
 
 /// A footstep as `/plan/footsteps` has it, its time from the session's start.
 fn planned_footstep(robot: &Robot, s: &kokone_gait::footsteps::Footstep, walk_start_s: f64) -> PlannedFootstep {
-    let foot = kokone_gait::steer::world_from_foot_turned(robot, [s.position_m[0], s.position_m[1], 0.0], s.yaw_rad);
+    let foot =
+        kokone_gait::footsteps::world_from_foot_turned(robot, [s.position_m[0], s.position_m[1], 0.0], s.yaw_rad);
     PlannedFootstep {
         index: s.index,
         side: s.side,

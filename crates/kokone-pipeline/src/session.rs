@@ -405,7 +405,7 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             if let Some(d) = self.dynamic.as_mut() {
                 d.push_tick(tick.pose.index, &tick.zmp, clock.start_s);
                 if tick.footstep.is_some() {
-                    d.set_footsteps(self.robot, steer.footsteps(), walk_start_s);
+                    d.set_footsteps(self.robot, &crate::steered::kept(steer.footsteps()), walk_start_s);
                 }
             }
             if tick.footstep.is_some() {

@@ -9,6 +9,18 @@ use kokone_gait::steer::VelocityCommand;
 /// A steered walk's `/plan/footsteps` scene draws the ZMP paths of this many last ticks (5 s).
 pub const SCENE_TICKS: usize = 250;
 
+/// A steered walk's `/plan/footsteps`, written again at every step, holds the starting feet and
+/// this many last footsteps (12 s of steps): a message of every footstep so far would make an
+/// hour of teleoperation's recording grow with the square of its steps.
+pub const FOOTSTEPS_KEPT: usize = 40;
+
+/// The footsteps a steered walk's `/plan/footsteps` holds: the two starting feet and the
+/// [`FOOTSTEPS_KEPT`] last.
+pub fn kept(footsteps: &[kokone_gait::footsteps::Footstep]) -> Vec<kokone_gait::footsteps::Footstep> {
+    let start = footsteps.len().saturating_sub(FOOTSTEPS_KEPT).max(2);
+    footsteps.iter().take(2.min(footsteps.len())).chain(footsteps.iter().skip(start)).copied().collect()
+}
+
 /// Every source a command can have.
 pub const SOURCES: [&str; 5] = ["file", "keyboard", "foxglove", "watchdog", "end"];
 
@@ -150,6 +162,23 @@ mod tests {
         let e = Script::file(&[c(0.0, 0.05)]).unwrap_err().to_string();
         assert!(e.contains("stops"), "{e}");
         assert!(Script::file(&[]).is_err());
+    }
+
+    #[test]
+    fn a_steered_walks_footsteps_message_keeps_the_start_and_the_last_steps() {
+        use kokone_gait::footsteps::Footstep;
+        let step = |index| Footstep {
+            index,
+            side: kokone_model::Side::Left,
+            position_m: [0.0; 2],
+            yaw_rad: 0.0,
+            down_from_s: 0.0,
+        };
+        let all: Vec<Footstep> = (0..100).map(step).collect();
+        let k = kept(&all);
+        assert_eq!(k.len(), 2 + FOOTSTEPS_KEPT);
+        assert_eq!((k[0].index, k[1].index, k[2].index, k.last().unwrap().index), (0, 1, 60, 99));
+        assert_eq!(kept(&all[..10]).len(), 10, "a short walk keeps them all");
     }
 
     #[test]
