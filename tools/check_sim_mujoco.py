@@ -53,10 +53,10 @@ def read(path):
     return states, verdict, urdf, description
 
 
-def build(urdf, description, options, names, extra=None):
+def build(urdf, description, options, names, extra=None, timestep_s=0.001):
     """The robot in MuJoCo; `extra(spec)` may add to it before it is compiled."""
     spec = mujoco.MjSpec.from_string(urdf)
-    spec.option.timestep = 0.001
+    spec.option.timestep = timestep_s
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     friction = options["friction"]
     scale = options["mass_scale"]
@@ -119,12 +119,12 @@ def place(model, data, neutral, names, pitch_rad, foot):
     mujoco.mj_forward(model, data)
 
 
-def simulate(path, tolerance_deg):
+def simulate(path, tolerance_deg, timestep_s=0.001):
     states, verdict, urdf, description = read(path)
     options = verdict["options"]
     servo = options["servo"]
     names = states[0]["joint_names"]
-    model = build(urdf, description, options, names)
+    model = build(urdf, description, options, names, timestep_s=timestep_s)
     data = mujoco.MjData(model)
     neutral = {j["name"]: j["neutral_rad"] for side in ["right", "left"] for j in description["legs"][side]["joints"]}
     neutral.update({j["name"]: j["neutral_rad"] for j in description["other_joints"]})
@@ -183,6 +183,8 @@ def simulate(path, tolerance_deg):
         "mujoco_fell_at_s": fell_at,
         "mujoco_max_tilt_deg": mujoco_tilt,
         "mujoco_real_time_factor": verdict["duration_s"] / wall,
+        "mujoco_wall_s": wall,
+        "duration_s": verdict["duration_s"],
     }
     return same and close, line, result
 

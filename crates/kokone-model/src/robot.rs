@@ -220,6 +220,35 @@ pub struct Robot {
     right: Leg,
     left: Leg,
     articulated: Vec<ArticulatedJoint>,
+    /// Every mass of the description, its frame parsed once: `masses_in_hip` is called for
+    /// every planned pose and every simulated frame.
+    masses: Vec<PlacedMass>,
+}
+
+/// Where a frame that does not move with the legs sits in the hip frame, among `articulated`.
+fn hip_from_upper_frame(articulated: &[ArticulatedJoint], frame: &str) -> Option<Isometry3<f64>> {
+    if frame == frames::HIP {
+        return Some(Isometry3::identity());
+    }
+    articulated.iter().find(|a| a.link_frame == frame).map(|a| a.hip_from_link_at_neutral)
+}
+
+/// A mass of the description where [`Robot::masses_in_hip`] finds it.
+#[derive(Debug, Clone, PartialEq)]
+struct PlacedMass {
+    /// Its centre in its frame, metres.
+    com_m: Vector3<f64>,
+    mass_kg: f64,
+    place: MassPlace,
+}
+
+/// The frame a mass moves with.
+#[derive(Debug, Clone, PartialEq)]
+enum MassPlace {
+    /// Fixed in the hip frame (the hip, or an arm or head link at neutral).
+    Hip(Isometry3<f64>),
+    /// A leg's DH link 1..=6.
+    Leg { side: Side, link: usize },
 }
 
 /// An arm or head joint with a place in the description ([`crate::description::JointLink`]).
@@ -277,7 +306,21 @@ impl Robot {
             a.hip_from_link_at_neutral = hip_from_parent * a.parent_from_link(joint.neutral_rad);
             articulated.push(a);
         }
-        Ok(Robot { description, right, left, articulated })
+        let masses = description
+            .mass
+            .links
+            .iter()
+            .map(|link| {
+                let place = match MassFrame::parse(&link.frame) {
+                    Some(MassFrame::LegLink { side, link }) => MassPlace::Leg { side, link },
+                    Some(MassFrame::Hip | MassFrame::JointLink { .. }) | None => MassPlace::Hip(
+                        hip_from_upper_frame(&articulated, &link.frame).unwrap_or_else(Isometry3::identity),
+                    ),
+                };
+                PlacedMass { com_m: frames::vec3(link.com_m), mass_kg: link.mass_kg, place }
+            })
+            .collect();
+        Ok(Robot { description, right, left, articulated, masses })
     }
 
     /// The arm and head joints that have a place, parents before children.
@@ -288,10 +331,7 @@ impl Robot {
     /// Where a frame that does not move with the legs sits in the hip frame (arm and head
     /// links at neutral): the hip itself, or an articulated joint's link frame.
     pub fn hip_from_upper_frame(&self, frame: &str) -> Option<Isometry3<f64>> {
-        if frame == frames::HIP {
-            return Some(Isometry3::identity());
-        }
-        self.articulated.iter().find(|a| a.link_frame == frame).map(|a| a.hip_from_link_at_neutral)
+        hip_from_upper_frame(&self.articulated, frame)
     }
 
     /// Parses, validates and builds.
@@ -331,36 +371,69 @@ impl Robot {
     /// Every mass of the description in the hip frame, with its mass, for the given leg joints
     /// (arms and head at neutral).
     pub fn masses_in_hip(&self, right: &LegJoints, left: &LegJoints) -> Vec<(nalgebra::Point3<f64>, f64)> {
+        let mut out = Vec::with_capacity(self.masses.len());
+        self.for_each_mass_in_hip(right, left, |p, m| out.push((p, m)));
+        out
+    }
+
+    /// [`masses_in_hip`](Self::masses_in_hip) without the vector.
+    fn for_each_mass_in_hip(&self, right: &LegJoints, left: &LegJoints, mut f: impl FnMut(nalgebra::Point3<f64>, f64)) {
         let right_frames = self.right.frames(right);
         let left_frames = self.left.frames(left);
-        self.description
-            .mass
-            .links
-            .iter()
-            .map(|link| {
-                let com = frames::vec3(link.com_m);
-                let com_in_hip = match MassFrame::parse(&link.frame) {
-                    Some(MassFrame::Hip | MassFrame::JointLink { .. }) | None => {
-                        self.hip_from_upper_frame(&link.frame).map_or(com, |f| f.transform_point(&com.into()).coords)
-                    }
-                    Some(MassFrame::LegLink { side, link }) => {
-                        let f = if side == Side::Right { &right_frames } else { &left_frames };
-                        f.hip_from_links[link - 1].transform_point(&com.into()).coords
-                    }
-                };
-                (com_in_hip.into(), link.mass_kg)
-            })
-            .collect()
+        for mass in &self.masses {
+            let com = nalgebra::Point3::from(mass.com_m);
+            let com_in_hip = match &mass.place {
+                MassPlace::Hip(hip_from_frame) => hip_from_frame.transform_point(&com),
+                MassPlace::Leg { side, link } => {
+                    let frames = if *side == Side::Right { &right_frames } else { &left_frames };
+                    frames.hip_from_links[link - 1].transform_point(&com)
+                }
+            };
+            f(com_in_hip, mass.mass_kg);
+        }
+    }
+
+    /// The first moment (Σ m·p, hip frame) and the total mass of every mass but those of the
+    /// `side` leg: the part of the centre of mass that does not move with that leg's joints.
+    pub(crate) fn moment_without_leg(&self, side: Side, other: &LegJoints) -> (Vector3<f64>, f64) {
+        let other_frames = self.leg(side.other()).frames(other);
+        let mut moment = (Vector3::zeros(), 0.0);
+        for mass in &self.masses {
+            let com = nalgebra::Point3::from(mass.com_m);
+            let p = match &mass.place {
+                MassPlace::Hip(hip_from_frame) => hip_from_frame.transform_point(&com),
+                MassPlace::Leg { side: s, .. } if *s == side => continue,
+                MassPlace::Leg { link, .. } => other_frames.hip_from_links[link - 1].transform_point(&com),
+            };
+            moment.0 += p.coords * mass.mass_kg;
+            moment.1 += mass.mass_kg;
+        }
+        moment
+    }
+
+    /// The first moment and the mass of the `side` leg's masses, its frames given.
+    pub(crate) fn leg_moment(&self, side: Side, frames: &LegFrames) -> (Vector3<f64>, f64) {
+        let mut moment = (Vector3::zeros(), 0.0);
+        for mass in &self.masses {
+            if let MassPlace::Leg { side: s, link } = &mass.place
+                && *s == side
+            {
+                let p = frames.hip_from_links[link - 1].transform_point(&nalgebra::Point3::from(mass.com_m));
+                moment.0 += p.coords * mass.mass_kg;
+                moment.1 += mass.mass_kg;
+            }
+        }
+        moment
     }
 
     /// Centre of mass in the hip frame for the given leg joints (arms and head at neutral).
     pub fn centre_of_mass_in_hip(&self, right: &LegJoints, left: &LegJoints) -> Vector3<f64> {
         let mut weighted = Vector3::zeros();
         let mut total_kg = 0.0;
-        for (p, m) in self.masses_in_hip(right, left) {
+        self.for_each_mass_in_hip(right, left, |p, m| {
             weighted += p.coords * m;
             total_kg += m;
-        }
+        });
         weighted / total_kg
     }
 }

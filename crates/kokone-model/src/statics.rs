@@ -151,16 +151,17 @@ impl Robot {
     pub fn stance_stiffness(&self, side: Side, joints: &[LegJoints; 2]) -> StanceStiffness {
         let k = usize::from(side == Side::Left);
         let leg = self.leg(side);
-        let total_kg: f64 = self.description().mass.links.iter().map(|l| l.mass_kg).sum();
-        // The hip upright at the nominal pose; the foot then stays where it is.
+        // The hip upright at the nominal pose; the foot then stays where it is. Only the
+        // standing leg's joints vary: the rest of the body's moment is taken once.
         let world_from_foot = leg.hip_from_foot(&joints[k]);
+        let (fixed_moment, fixed_kg) = self.moment_without_leg(side, &joints[1 - k]);
         let height = |q: &LegJoints| {
-            let mut both = *joints;
-            both[k] = *q;
-            let world_from_hip = world_from_foot * leg.hip_from_foot(q).inverse();
-            let com = self.centre_of_mass_in_hip(&both[0], &both[1]);
-            (world_from_hip * Point3::from(com)).z
+            let frames = leg.frames(q);
+            let (moment, kg) = self.leg_moment(side, &frames);
+            let com = (fixed_moment + moment) / (fixed_kg + kg);
+            (world_from_foot * frames.hip_from_foot.inverse() * Point3::from(com)).z
         };
+        let total_kg = fixed_kg + self.leg_moment(side, &leg.frames(&joints[k])).1;
         let h = 1e-4;
         let v = |di: usize, si: f64, dj: usize, sj: f64| {
             let mut q = joints[k];
@@ -168,12 +169,16 @@ impl Robot {
             q[dj] += sj * h;
             height(&q)
         };
-        let m = nalgebra::Matrix6::from_fn(|i, j| {
-            let d2 =
-                (v(i, 1.0, j, 1.0) - v(i, 1.0, j, -1.0) - v(i, -1.0, j, 1.0) + v(i, -1.0, j, -1.0)) / (4.0 * h * h);
-            total_kg * GRAVITY_M_S2 * d2
-        });
-        let m = (m + m.transpose()) * 0.5;
+        // Central differences, each pair once (the Hessian is symmetric).
+        let mut m = nalgebra::Matrix6::zeros();
+        for i in 0..6 {
+            for j in i..6 {
+                let d2 =
+                    (v(i, 1.0, j, 1.0) - v(i, 1.0, j, -1.0) - v(i, -1.0, j, 1.0) + v(i, -1.0, j, -1.0)) / (4.0 * h * h);
+                m[(i, j)] = total_kg * GRAVITY_M_S2 * d2;
+                m[(j, i)] = m[(i, j)];
+            }
+        }
         let hess: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
         let eigen = m.symmetric_eigen();
         let (imin, lmin) = eigen

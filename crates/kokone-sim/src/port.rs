@@ -27,7 +27,8 @@ const TF_EVERY: u64 = 2;
 #[derive(Debug, Clone)]
 struct Servo {
     channel: u8,
-    joint: String,
+    /// The joint's index in the physics.
+    joint: usize,
     zero_pulse_width_us: f64,
     direction: f64,
     us_per_rad: f64,
@@ -55,6 +56,10 @@ pub struct SimPort {
     imu: Option<SimImu>,
     /// Paced to the wall clock from this instant (a live session steered by a person).
     paced: Option<std::time::Instant>,
+    /// Whether `/sim/state` and `/sim/tf` are written (the verdict is judged either way).
+    recorded: bool,
+    /// Whether the physics stops at a fall.
+    ends_at_fall: bool,
 }
 
 impl SimPort {
@@ -67,10 +72,10 @@ impl SimPort {
         let servos = calibration
             .servos()
             .iter()
-            .filter(|s| simulated.contains(&s.joint.as_str()))
-            .map(|s| Servo {
+            .filter_map(|s| Some((s, simulated.iter().position(|j| *j == s.joint)?)))
+            .map(|(s, joint)| Servo {
                 channel: s.channel,
-                joint: s.joint.clone(),
+                joint,
                 zero_pulse_width_us: s.zero_pulse_width_us,
                 direction: f64::from(s.direction),
                 us_per_rad: s.us_per_rad,
@@ -108,6 +113,8 @@ impl SimPort {
             planned_hip_travel_m: None,
             verdict: None,
             paced: None,
+            recorded: true,
+            ends_at_fall: false,
         })
     }
 
@@ -117,6 +124,31 @@ impl SimPort {
     pub fn paced(mut self) -> SimPort {
         self.paced = Some(std::time::Instant::now());
         self
+    }
+
+    /// The same simulator without `/sim/state` and `/sim/tf`: the state is judged every 10 ms
+    /// as ever and the verdict is the same, but not written. For a caller that wants the
+    /// verdict only (a tuning trial walks hundreds of worlds and keeps none of their records),
+    /// it saves the serialisation and the recording of 150 messages per simulated second.
+    pub fn unrecorded(mut self) -> SimPort {
+        self.recorded = false;
+        self
+    }
+
+    /// The same simulator stopping at a fall: once the robot has fallen (the hip tilted past
+    /// 45° or the body on the floor), the physics and the judging stop, as after a blow-up, and
+    /// the board's clock goes on. Whether and when it fell are the same as without; the
+    /// verdict's other figures (largest tilt, torque, slip, travel, duration) are up to the
+    /// fall. For a caller that asks whether a walk stands (a tuning trial), a fallen world then
+    /// costs its time up to the fall only.
+    pub fn ending_at_fall(mut self) -> SimPort {
+        self.ends_at_fall = true;
+        self
+    }
+
+    /// Whether the physics has stopped: a numerical blow-up, or a fall when it ends there.
+    fn halted(&self) -> bool {
+        self.judge.blew_up_at_s.is_some() || (self.ends_at_fall && self.judge.fallen())
     }
 
     /// The physics.
@@ -151,34 +183,38 @@ impl SimPort {
             if sim_now + self.dt > t {
                 return;
             }
+            // After a numerical blow-up (or a fall, when it ends there) the physics stops; the
+            // board's clock goes on.
+            if self.halted() {
+                self.steps += 1;
+                continue;
+            }
             for servo in &self.servos {
                 if let Some(pulse) = self.emulator.board().pulse_width_us(servo.channel, sim_now) {
                     let angle = (pulse - servo.zero_pulse_width_us) / (servo.direction * servo.us_per_rad);
-                    self.sim.command(&servo.joint, angle + servo.offset_rad);
+                    self.sim.command_index(servo.joint, angle + servo.offset_rad);
                 }
             }
-            // After a numerical blow-up the physics stops; the board's clock goes on.
-            if self.judge.blew_up_at_s.is_none() {
-                self.sim.step();
-                if let Some(imu) = self.imu.as_mut() {
-                    let board = self.emulator.board_mut();
-                    imu.sample(&self.sim, sim_now + self.dt, |input, volts, at| {
-                        board.set_input_volts(input, volts, at)
-                    });
-                }
+            self.sim.step();
+            if let Some(imu) = self.imu.as_mut() {
+                let board = self.emulator.board_mut();
+                imu.sample(&self.sim, sim_now + self.dt, |input, volts, at| board.set_input_volts(input, volts, at));
             }
             self.steps += 1;
         }
     }
 
     fn record_state(&mut self, at: Duration) {
-        if self.judge.blew_up_at_s.is_some() {
+        if self.halted() {
             return;
         }
         let state = self.sim.state();
         self.judge.observe(&state, [self.sim.sole_centre_m(Side::Right), self.sim.sole_centre_m(Side::Left)]);
         if self.judge.blew_up_at_s.is_some() {
             // Not recorded: a blown-up state has no meaning (and NaN has no JSON).
+            return;
+        }
+        if !self.recorded {
             return;
         }
         if let Ok(json) = serde_json::to_vec(&state) {

@@ -285,6 +285,11 @@ impl Judge {
         }
     }
 
+    /// Whether it has seen a fall.
+    pub(crate) fn fallen(&self) -> bool {
+        self.fell_at_s.is_some()
+    }
+
     /// Takes one state (and the sole centres then, for the slip); a state that is not
     /// physical ends the judging there, as a blow-up.
     pub(crate) fn observe(&mut self, s: &SimState, sole_centres: [[f64; 2]; 2]) {

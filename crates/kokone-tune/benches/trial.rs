@@ -1,9 +1,11 @@
 //! Trial speed: `cargo bench -p kokone-tune`.
 //!
-//! One trial of the default candidate (the 20-step dynamic walk at 5 cm/s, balanced) in 2 worlds
-//! of seed 1 drawn from the default ranges, on 1 thread and on 2: each world a whole session
-//! against its own simulated board. Trials per minute = 60 s ÷ the median × (2 ÷ worlds per
-//! trial); the speed-up from 1 to 2 threads = the 1-thread median ÷ the 2-thread one.
+//! One trial of the default candidate (the 20-step dynamic walk at 5 cm/s, balanced) in 2 and in
+//! 10 worlds of seed 1 drawn from the default ranges, on 1 thread and on 2: each world a whole
+//! session against its own simulated board, a fallen one ended at its fall. Trials per minute =
+//! 60 s ÷ the median; the speed-up from 1 to 2 threads = the 1-thread median ÷ the 2-thread one
+//! (with 2 worlds of unequal length — one falls at 3.3 s — the longer bounds the 2-thread time:
+//! the 10-world trial is the fairer measure of the pool).
 
 use std::hint::black_box;
 
@@ -19,10 +21,12 @@ fn trials(c: &mut Criterion) {
     let ranges = WorldRanges::default();
     let mut group = c.benchmark_group("trial");
     group.sample_size(10);
-    for threads in [1, 2] {
-        group.bench_function(format!("2 worlds of the default balanced walk, {threads} thread(s)"), |b| {
-            b.iter(|| black_box(trial(&robot, &calibration, &candidate, &ranges, 2, 1, threads)))
-        });
+    for worlds in [2, 10] {
+        for threads in [1, 2] {
+            group.bench_function(format!("{worlds} worlds of the default balanced walk, {threads} thread(s)"), |b| {
+                b.iter(|| black_box(trial(&robot, &calibration, &candidate, &ranges, worlds, 1, threads)))
+            });
+        }
     }
     group.finish();
 }

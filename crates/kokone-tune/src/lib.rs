@@ -484,8 +484,12 @@ fn walk_world(
     base: &SimOptions,
 ) -> Result<WorldResult, TuneError> {
     let options = world.options(base);
-    let port =
-        SimPort::new(robot, calibration, options).map_err(|source| TuneError::World { world: world.index, source })?;
+    // The session's recording is dropped and a fallen world is not simulated past its fall:
+    // only whether and when it falls, and a standing world's figures, count.
+    let port = SimPort::new(robot, calibration, options)
+        .map_err(|source| TuneError::World { world: world.index, source })?
+        .unrecorded()
+        .ending_at_fall();
     let transport = Transport::new(port, MotionGuard::new(calibration));
     let solver = Solver::Analytic;
     let params = PlanParams {
