@@ -81,6 +81,11 @@ def main():
         json.dump({"balance": {}}, open(a.base, "w"))
     base = expanded(a.kokone, a.base)
     sampler_seed = a.seed * 1000 + a.worker
+    if a.sampler == "cmaes":
+        try:
+            import cmaes  # noqa: F401  (Optuna's CMA-ES sampler imports it when it first samples)
+        except ImportError:
+            sys.exit("optuna_tune: --sampler cmaes needs the cmaes package: pip install cmaes==0.12.0")
     sampler = optuna.samplers.TPESampler(seed=sampler_seed) if a.sampler == "tpe" else optuna.samplers.CmaEsSampler(seed=sampler_seed)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(study_name=a.study, storage=a.storage, direction="maximize", sampler=sampler, load_if_exists=True)
