@@ -175,10 +175,10 @@ fn a_square_from_a_command_file_ends_near_its_start_in_the_simulator() {
     let heading = (b.3 - a.3 - std::f64::consts::TAU).to_degrees();
     assert!((b.3 - a.3).to_degrees() > 300.0, "it went round: {:.0}°", (b.3 - a.3).to_degrees());
     // The aim is 10 cm and 10° of its start. Open loop, where it ends is as sensitive to the
-    // physics as a 108 s walk's drift is: 5.9 cm and −3.7° with the arms hung from free-rooted
-    // mounts, 12.2 cm and −6.7° from fixed-rooted ones (today's), 8.6 cm and −12.4° with the
-    // whole robot as one multibody (kokone-sim's three arm models, measured 2026-12-17). The
-    // test holds what all three keep: within 15 cm and 15°.
+    // physics as a 108 s walk's drift is: 5.9 cm and −3.7° in kokone-sim (the arms hung from
+    // mounts), 8.6 cm and −12.4° with the whole robot as one multibody, and 2.2–12.2 cm with
+    // two other mount models tried (measured 2026-12-17). The test holds what all of them keep:
+    // within 15 cm and 15°.
     assert!(distance < 0.15 && heading.abs() < 15.0, "ends {distance} m and {heading}° from its start");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -8,7 +8,16 @@ Checks (exit 1 if any fails):
    every tick's reply came back in time.
 2. The still stance before the walk starts (the first reading, 40 ms into the session): MuJoCo's
    five counts equal kokone-sim's (`--sim`) within 2 counts.
-3. The same standing on a floor sloped 5° sideways (the trunk tilted 5° from gravity).
+3. The same standing on a floor sloped 5° sideways (the trunk tilted 5° from gravity), at the
+   first reading.
+4. The stance held on that slope (`run --targets recordings/targets/stance-10s.json
+   --balance`): the median of each count from 3 s to 9 s, settled, within 2 counts.
+5. A fall, printed, not checked: the same stance started 20° forward about the soles' front
+   edge falls on its front in both engines; how far apart the two engines' counts are at the
+   same time after the first reading, and at best within ±20 ms of it, until the balance stage
+   takes the readings for a fault (the accelerometer far from 1 g: ~0.35 s in) and stops
+   reading. The robot is already rotating at its first reading, 40 ms in, so no still state
+   of a fall is left to compare within 2 counts.
 
 Usage: check_mujoco_loop.py [--kokone PATH]
 """
@@ -29,7 +38,7 @@ def standing(path):
     return topic(path, "/sensors/imu")[0]["counts"]
 
 
-def in_mujoco(kokone, d, name, walk, emulator, duration_s):
+def in_mujoco(kokone, d, name, walk, emulator, duration_s, command="walk"):
     pty_file = os.path.join(d, name + ".pty")
     out = os.path.join(d, name + ".mcap")
     env = dict(os.environ, KOKONE=kokone)
@@ -43,17 +52,39 @@ def in_mujoco(kokone, d, name, walk, emulator, duration_s):
         board.kill()
         raise SystemExit("the MuJoCo board did not start")
     pty = open(pty_file).read().strip()
-    run = subprocess.run([kokone, "walk", *walk, "--port", pty, "--out", out], capture_output=True, text=True)
+    run = subprocess.run([kokone, command, *walk, "--port", pty, "--out", out], capture_output=True, text=True)
     verdict = json.loads(board.communicate(timeout=duration_s + 60)[0])
     if run.returncode != 0:
-        raise SystemExit(f"kokone walk {' '.join(walk)} on MuJoCo: {run.stderr.strip().splitlines()[-1]}")
+        raise SystemExit(f"kokone {command} {' '.join(walk)} on MuJoCo: {run.stderr.strip().splitlines()[-1]}")
     return out, verdict
 
 
-def in_kokone_sim(kokone, d, name, walk):
+def in_kokone_sim(kokone, d, name, walk, command="walk"):
     out = os.path.join(d, name + ".mcap")
-    subprocess.run([kokone, "walk", *walk, "--sim", "--out", out], capture_output=True, text=True)
+    # A simulated fall exits 1 (with the recording kept): the counts are what is compared.
+    subprocess.run([kokone, command, *walk, "--sim", "--out", out], capture_output=True, text=True)
     return out
+
+
+def readings(path):
+    """(time s after the first reading, counts) of every reading: a session on the pty carries the
+    wall clock, one in kokone-sim the virtual one; both read first 40 ms in."""
+    with open(path, "rb") as f:
+        r = [(m.log_time / 1e9, json.loads(m.data)["counts"])
+             for _, _, m in make_reader(f).iter_messages(topics=["/sensors/imu"])]
+    return [(t - r[0][0], c) for t, c in r]
+
+
+def settled(path, from_s, to_s):
+    """Each count's median over the readings from `from_s` to `to_s`."""
+    window = [c for t, c in readings(path) if from_s <= t <= to_s]
+    if not window:
+        raise SystemExit(f"{path}: no reading between {from_s} and {to_s} s")
+    return [sorted(col)[len(col) // 2] for col in zip(*window)]
+
+
+def gap(a, b):
+    return max(abs(x - y) for x, y in zip(a, b))
 
 
 def main():
@@ -87,6 +118,22 @@ def main():
         sim_t = in_kokone_sim(a.kokone, d, "tilt-sim", tilt + ["--sim-slope-deg", "0,5"])
         a1, b1 = standing(mj_t), standing(sim_t)
         check(max(abs(x - y) for x, y in zip(a1, b1)) <= 2, f"on a 5° sideways slope: MuJoCo counts {a1}, kokone-sim {b1}")
+        stance = ["--targets", os.path.join(HERE, "..", "recordings", "targets", "stance-10s.json"),
+                  "--solver", "analytic", "--balance"]
+        mj_s, _ = in_mujoco(a.kokone, d, "stance", stance, ["--slope-deg", "0,5"], 12.0, command="run")
+        sim_s = in_kokone_sim(a.kokone, d, "stance-sim", stance + ["--sim-slope-deg", "0,5"], command="run")
+        a2, b2 = settled(mj_s, 3.0, 9.0), settled(sim_s, 3.0, 9.0)
+        check(gap(a2, b2) <= 2, f"the stance settled on a 5° sideways slope (median, 3–9 s): MuJoCo counts {a2}, kokone-sim {b2}")
+        mj_f, fall = in_mujoco(a.kokone, d, "fall", stance, ["--initial-pitch-deg", "20"], 12.0, command="run")
+        sim_f = in_kokone_sim(a.kokone, d, "fall-sim", stance + ["--sim-pitch-deg", "20"], command="run")
+        mj_r, sim_r = readings(mj_f), readings(sim_f)
+        until = mj_r[-1][0] if mj_r else 0.0
+        same_time = [gap(c, min(sim_r, key=lambda r: abs(r[0] - t))[1]) for t, c in mj_r]
+        best_near = [min(gap(c, s) for u, s in sim_r if abs(u - t) <= 0.02) for t, c in mj_r]
+        med = lambda v: sorted(v)[len(v) // 2]
+        print(f"a fall (MuJoCo {'fell at %.2f s' % fall['fell_at_s'] if fall['fell'] else 'did not fall'}), its {len(mj_r)} readings "
+              f"over {until:.2f} s: counts apart at the same time by {med(same_time)} (median), {max(same_time)} at most; "
+              f"within ±20 ms by {med(best_near)} (median), {max(best_near)} at most")
     sys.exit(1 if failed else 0)
 
 

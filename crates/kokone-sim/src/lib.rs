@@ -281,32 +281,31 @@ struct SimJoint {
     neutral_rad: f64,
 }
 
-/// Where an arm or the head hangs from the hip: the fixed root of the chain's own multibody,
-/// placed on the hip's path before each step, so that the chain's degrees of freedom are its
-/// joints only (a free root's six more made the arms and head a third of a step's cost: rapier
-/// rebuilds each multibody's mass matrix every step, at a cost growing with the square of its
-/// degrees of freedom). The chain moves in the mount's frame: its links' velocities are their
-/// motion relative to the hip, and the hip's acceleration at the mount is put on each link as
-/// the inertial force it would feel. The hip carries the chain's mass as if the chain were rigid
-/// in its present pose (its inertia and weight are the hip's, implicitly: a chain of 0.1 kg
-/// pushing back explicitly on a 0.45 kg hip was unstable), and the chain's own motion — its
-/// momentum relative to the hip — pushes back on the hip one step later.
+/// Where an arm or the head hangs from the hip: the root of the chain's own multibody, held on
+/// the hip's path each step (a heavy body whose velocity is set, gravity on it cancelled). The
+/// hip carries the chain's mass as if the chain were rigid in its present pose (its inertia and
+/// weight are the hip's, implicitly: a chain of 0.1 kg pushing back explicitly on a 0.45 kg hip
+/// was unstable), and the chain's own motion — its momentum beyond that rigid carry — pushes
+/// back on the hip one step later. A fixed root placed on the hip's path (6 fewer degrees of
+/// freedom a chain, 12.6% fewer instructions a step) with the hip's acceleration put on the links
+/// was tried and strayed from the one multibody on long walks (BENCHMARKS.md, issue 25 item 4).
 #[derive(Debug, Clone)]
 struct Mount {
     body: RigidBodyHandle,
     hip_from_mount: Isometry3<f64>,
     /// The chain's links.
     chain: Vec<RigidBodyHandle>,
-    /// The chain's momentum and angular momentum (about the world origin) relative to the hip,
-    /// after the last step.
+    /// The chain's momentum and angular momentum (about the world origin) beyond what it would
+    /// have moving rigidly with the hip, after the last step.
     relative_momentum: (Vector3<f64>, Vector3<f64>),
     /// Its change over the last step ÷ the step: the force and torque (about the world origin)
     /// the chain's own motion took from the hip.
     pull: (Vector3<f64>, Vector3<f64>),
-    /// The mount point's velocity in the last step, world frame, m/s (its change is the
-    /// acceleration the chain feels).
-    velocity_m_s: Option<Vector3<f64>>,
 }
+
+/// A mount's mass and inertia: enough that the chain's pull does not move it within a step.
+const MOUNT_MASS_KG: f64 = 1000.0;
+const MOUNT_INERTIA_KG_M2: f64 = 10.0;
 
 /// The physics world of one robot.
 pub struct Sim {
@@ -420,7 +419,7 @@ impl Sim {
                 .can_sleep(false),
         );
         let mut link_bodies: Vec<(String, RigidBodyHandle)> = vec![(kokone_model::frames::HIP.into(), hip)];
-        // Each arm and the head hang from a mount, the fixed root of the chain's own multibody
+        // Each arm and the head hang from a mount, the root of the chain's own multibody
         // (`Mount`). One multibody of the legs' 18 and these 10 degrees of freedom costs 1.8
         // times as much per step (rapier's mass matrix grows with the square of them); hung by
         // impulse joints, or from a mount by a fixed impulse joint, the servos' reaction did not
@@ -429,9 +428,18 @@ impl Sim {
         for a in robot.articulated_joints().iter().filter(|a| mounted && a.parent == kokone_model::frames::HIP) {
             let hip_from_mount =
                 Isometry3::translation(a.origin_in_parent_m.x, a.origin_in_parent_m.y, a.origin_in_parent_m.z);
-            // A fixed body placed on the hip's path before each step: rapier reads a multibody's
-            // fixed root's pose at the start of every step.
-            let body = bodies.insert(RigidBodyBuilder::fixed().pose(pose(&(world_from_hip * hip_from_mount))));
+            // A heavy body held on the hip's path by its velocity, gravity on it cancelled: as a
+            // kinematic root, rapier 0.36 integrates such a chain's joints twice per step.
+            let body = bodies.insert(
+                RigidBodyBuilder::dynamic()
+                    .pose(pose(&(world_from_hip * hip_from_mount)))
+                    .additional_mass_properties(MassProperties::new(
+                        Vector::ZERO,
+                        MOUNT_MASS_KG,
+                        Vector::new(MOUNT_INERTIA_KG_M2, MOUNT_INERTIA_KG_M2, MOUNT_INERTIA_KG_M2),
+                    ))
+                    .can_sleep(false),
+            );
             link_bodies.push((format!("mount of {}", a.name), body));
             mounts.push(Mount {
                 body,
@@ -439,7 +447,6 @@ impl Sim {
                 chain: Vec::new(),
                 relative_momentum: (Vector3::zeros(), Vector3::zeros()),
                 pull: (Vector3::zeros(), Vector3::zeros()),
-                velocity_m_s: None,
             });
         }
         colliders.insert_with_parent(
@@ -718,8 +725,8 @@ impl Sim {
             }
         }
         if self.time_s < 1.5 * self.options.dt_s {
-            // Rotor inertia and damping on every joint's degree of freedom (rapier keeps a
-            // joint's entries when it drops a fixed root's six from a mounted chain).
+            // Rotor inertia and damping once the multibodies have their degrees of freedom: the
+            // first step makes the mounted chains' roots kinematic, which resizes their vectors.
             self.set_armature();
         }
         let g = self.options.gravity_m_s2();
@@ -781,22 +788,23 @@ impl Sim {
             hip.add_force(Vector::new(force.x, force.y, force.z), true);
             hip.add_torque(Vector::new(t.x, t.y, t.z), true);
         }
-        for k in 0..self.mounts.len() {
-            let m = &self.mounts[k];
+        for m in &self.mounts {
             let at = iso(self.bodies[m.body].position());
             let to = next * m.hip_from_mount;
             let v = (to.translation.vector - at.translation.vector) / dt;
-            // The inertial force of the mount's acceleration on each link (from the second
-            // step: the first has no velocity before it).
-            let a = m.velocity_m_s.map_or(Vector3::zeros(), |v0| (v - v0) / dt);
-            for &h in &m.chain {
-                let body = &mut self.bodies[h];
-                body.reset_forces(true);
-                let f = -a * body.mass();
-                body.add_force(Vector::new(f.x, f.y, f.z), true);
+            let w = (to.rotation * at.rotation.inverse()).scaled_axis() / dt;
+            let body = &mut self.bodies[m.body];
+            body.reset_forces(true);
+            body.reset_torques(true);
+            body.add_force(Vector::new(0.0, 0.0, 9.81 * body.mass()), true);
+            if let Some(velocity) = self.multibody_joints.rigid_body_link(m.body).copied().and_then(|link| {
+                self.multibody_joints.get_multibody_mut(link.multibody).map(|mb| mb.generalized_velocity_mut())
+            }) {
+                let mut velocity = velocity;
+                for (k, x) in [v.x, v.y, v.z, w.x, w.y, w.z].into_iter().enumerate() {
+                    velocity[k] = x;
+                }
             }
-            self.mounts[k].velocity_m_s = Some(v);
-            self.bodies[self.mounts[k].body].set_position(pose(&to), true);
         }
     }
 
@@ -806,14 +814,18 @@ impl Sim {
         let dt = self.options.dt_s;
         let na = |v: Vector| Vector3::new(v.x, v.y, v.z);
         for k in 0..self.mounts.len() {
-            // The links' velocities are relative to the mount already (its root is fixed).
+            // Relative to the mount's motion: what carried the chain during the step.
+            let mount = &self.bodies[self.mounts[k].body];
+            let (hip_com, hip_v, hip_w) = (na(mount.center_of_mass()), na(mount.linvel()), na(mount.angvel()));
             let (mut p, mut l) = (Vector3::zeros(), Vector3::zeros());
             for &h in &self.mounts[k].chain {
                 let b = &self.bodies[h];
-                let (c, dv, dw) = (na(b.center_of_mass()), na(b.linvel()), b.angvel());
+                let (c, v, w) = (na(b.center_of_mass()), na(b.linvel()), na(b.angvel()));
                 let inertia = b.mass_properties().effective_angular_inertia();
+                // Its velocity beyond the hip's rigid motion at its centre.
+                let (dv, dw) = (v - hip_v - hip_w.cross(&(c - hip_com)), w - hip_w);
                 p += dv * b.mass();
-                l += c.cross(&(dv * b.mass())) + na(inertia * dw);
+                l += c.cross(&(dv * b.mass())) + na(inertia * Vector::new(dw.x, dw.y, dw.z));
             }
             let m = &mut self.mounts[k];
             let (p0, l0) = m.relative_momentum;
