@@ -47,10 +47,10 @@ def kokone_sim_s(recording, root):
         cwd=root, env=env, capture_output=True, text=True,
     )
     if out.returncode != 0:
-        raise SystemExit(f"cargo bench failed:\n{out.stderr[-2000:]}")
+        raise SystemExit(f"sim_speed: cargo bench failed:\n{out.stderr[-2000:]}")
     m = re.search(r"unrecorded[^\n]*\n\s*time:\s*\[\S+ \S+ (\S+) (\S+) \S+ \S+\]", out.stdout)
     if not m:
-        raise SystemExit(f"no criterion estimate in:\n{out.stdout[-2000:]}")
+        raise SystemExit(f"sim_speed: no criterion estimate in:\n{out.stdout[-2000:]}")
     value, unit = float(m.group(1)), m.group(2)
     return value * {"s": 1.0, "ms": 1e-3, "µs": 1e-6}[unit]
 
@@ -107,6 +107,10 @@ def main():
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    if not os.access(args.kokone, os.X_OK):
+        sys.exit(f"sim_speed: {args.kokone} is not an executable kokone (build it: cargo build --release)")
+    if args.cycles < 1 or args.runs < 1:
+        sys.exit("sim_speed: --cycles and --runs must be at least 1")
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     with tempfile.TemporaryDirectory() as tmp:
         recording = os.path.join(tmp, "walk.mcap")
@@ -115,7 +119,7 @@ def main():
             capture_output=True, text=True,
         )
         if walk.returncode != 0:
-            raise SystemExit(f"kokone walk failed: {walk.stderr.strip()}")
+            raise SystemExit(f"sim_speed: kokone walk failed: {walk.stderr.strip()}")
         kokone_s = kokone_sim_s(recording, root)
         python_loop = []
         for _ in range(args.runs):

@@ -21,6 +21,7 @@ import tempfile
 import time
 
 import optuna
+from mcap.reader import make_reader
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -32,22 +33,15 @@ def kokone_tune(kokone, budget, worlds, seed, tmp):
                           "--out", out], capture_output=True, text=True)
     wall = time.perf_counter() - start
     if run.returncode != 0:
-        sys.exit(f"kokone tune failed: {run.stderr.strip()}")
-    best = json.loads(subprocess.run([kokone, "tune", "--best", out], capture_output=True, text=True, check=True).stdout)
-    # The study's own account of its best: "best: trial N — objective X, stood in K of N worlds, S m/s achieved".
-    line = next(l for l in run.stdout.splitlines() + run.stderr.splitlines() if l.startswith("best:"))
-    trial = int(line.split()[2])
-    score = json.loads(subprocess.run([kokone, "trial", write(tmp, best), "--worlds", str(worlds), "--seed", str(seed)],
-                                      capture_output=True, text=True, check=True).stdout)["score"]
+        sys.exit(f"tune_vs_optuna: kokone tune failed: {run.stderr.strip()}")
+    # The study's last /tune/best: the best trial and its score.
+    with open(out, "rb") as f:
+        best = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/tune/best"])]
+    if not best:
+        sys.exit(f"tune_vs_optuna: {out} has no /tune/best")
+    score = best[-1]["score"]
     return {"objective": score["objective"], "stood": score["stood"], "speed_m_s": score["speed_m_s"],
-            "found_at": trial, "wall_s": wall}
-
-
-def write(tmp, candidate):
-    path = os.path.join(tmp, "best.json")
-    with open(path, "w") as f:
-        json.dump(candidate, f)
-    return path
+            "found_at": best[-1]["trial"], "wall_s": wall}
 
 
 def optuna_route(kokone, sampler, budget, worlds, seed, workers, tmp):
@@ -63,7 +57,7 @@ def optuna_route(kokone, sampler, budget, worlds, seed, workers, tmp):
     for p in procs:
         _, err = p.communicate()
         if p.returncode != 0:
-            sys.exit(f"optuna_tune failed: {err.strip()}")
+            sys.exit(f"tune_vs_optuna: optuna_tune failed: {err.strip()}")
     wall = time.perf_counter() - start
     study = optuna.load_study(study_name=name, storage=storage)
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
@@ -83,6 +77,10 @@ def main():
     p.add_argument("--routes", default="tune,tpe,cmaes")
     p.add_argument("--workers", type=int, default=2)
     a = p.parse_args()
+    if not os.access(a.kokone, os.X_OK):
+        sys.exit(f"tune_vs_optuna: {a.kokone} is not an executable kokone (build it: cargo build --release)")
+    if a.budget < 1 or a.worlds < 1:
+        sys.exit("tune_vs_optuna: --budget and --worlds must be at least 1")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:

@@ -396,32 +396,29 @@ impl Robot {
     /// The first moment (Σ m·p, hip frame) and the total mass of every mass but those of the
     /// `side` leg: the part of the centre of mass that does not move with that leg's joints.
     pub(crate) fn moment_without_leg(&self, side: Side, other: &LegJoints) -> (Vector3<f64>, f64) {
-        let other_frames = self.leg(side.other()).frames(other);
-        let mut moment = (Vector3::zeros(), 0.0);
-        for mass in &self.masses {
-            let com = nalgebra::Point3::from(mass.com_m);
-            let p = match &mass.place {
-                MassPlace::Hip(hip_from_frame) => hip_from_frame.transform_point(&com),
-                MassPlace::Leg { side: s, .. } if *s == side => continue,
-                MassPlace::Leg { link, .. } => other_frames.hip_from_links[link - 1].transform_point(&com),
-            };
-            moment.0 += p.coords * mass.mass_kg;
-            moment.1 += mass.mass_kg;
-        }
-        moment
+        let (upper, upper_kg) = self.moment_of(|place| matches!(place, MassPlace::Hip(_)), None);
+        let (leg, leg_kg) = self.leg_moment(side.other(), &self.leg(side.other()).frames(other));
+        (upper + leg, upper_kg + leg_kg)
     }
 
     /// The first moment and the mass of the `side` leg's masses, its frames given.
     pub(crate) fn leg_moment(&self, side: Side, frames: &LegFrames) -> (Vector3<f64>, f64) {
+        self.moment_of(|place| matches!(place, MassPlace::Leg { side: s, .. } if *s == side), Some(frames))
+    }
+
+    /// The first moment and the mass of the masses `included` picks; a leg's masses through
+    /// `leg_frames` (only that leg's may be picked when it is given).
+    fn moment_of(&self, included: impl Fn(&MassPlace) -> bool, leg_frames: Option<&LegFrames>) -> (Vector3<f64>, f64) {
         let mut moment = (Vector3::zeros(), 0.0);
-        for mass in &self.masses {
-            if let MassPlace::Leg { side: s, link } = &mass.place
-                && *s == side
-            {
-                let p = frames.hip_from_links[link - 1].transform_point(&nalgebra::Point3::from(mass.com_m));
-                moment.0 += p.coords * mass.mass_kg;
-                moment.1 += mass.mass_kg;
-            }
+        for mass in self.masses.iter().filter(|m| included(&m.place)) {
+            let com = nalgebra::Point3::from(mass.com_m);
+            let p = match (&mass.place, leg_frames) {
+                (MassPlace::Hip(hip_from_frame), _) => hip_from_frame.transform_point(&com),
+                (MassPlace::Leg { link, .. }, Some(frames)) => frames.hip_from_links[link - 1].transform_point(&com),
+                (MassPlace::Leg { .. }, None) => continue,
+            };
+            moment.0 += p.coords * mass.mass_kg;
+            moment.1 += mass.mass_kg;
         }
         moment
     }

@@ -161,7 +161,7 @@ impl Robot {
             let com = (fixed_moment + moment) / (fixed_kg + kg);
             (world_from_foot * frames.hip_from_foot.inverse() * Point3::from(com)).z
         };
-        let total_kg = fixed_kg + self.leg_moment(side, &leg.frames(&joints[k])).1;
+        let total_kg: f64 = self.description().mass.links.iter().map(|l| l.mass_kg).sum();
         let h = 1e-4;
         let v = |di: usize, si: f64, dj: usize, sj: f64| {
             let mut q = joints[k];

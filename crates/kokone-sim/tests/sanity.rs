@@ -158,3 +158,32 @@ fn a_servo_the_step_cannot_integrate_is_refused_or_its_blow_up_said() {
     assert!(!v.fell, "a blow-up is not a fall: {v:?}");
     assert!(v.max_tilt_rad.is_finite() && v.hip_travel_m.iter().all(|x| x.is_finite()), "{v:?}");
 }
+
+/// A tuning trial's port: `unrecorded` writes no `/sim/state` or `/sim/tf` and judges the same;
+/// `ending_at_fall` stops the physics at the fall, with the same fall time, and its figures up to
+/// the fall. Tilted 20°, the stance falls within a second.
+#[test]
+fn a_trials_port_records_nothing_and_stops_at_the_fall_with_the_same_fall() {
+    use kokone_ssc32::Port;
+    let robot = Robot::kokone();
+    let calibration = kokone_ssc32::Calibration::kokone(robot.description()).unwrap();
+    let options = SimOptions { initial_pitch_rad: 20f64.to_radians(), ..SimOptions::default() };
+    let run = |port: kokone_sim::SimPort| {
+        let mut port = port;
+        port.wait(std::time::Duration::from_secs(3));
+        let records = port.take_records(true);
+        (records.iter().filter(|r| r.topic != "/sim/verdict").count(), port.verdict())
+    };
+    let (records, full) = run(kokone_sim::SimPort::new(&robot, &calibration, options).unwrap());
+    let (quiet_records, quiet) = run(kokone_sim::SimPort::new(&robot, &calibration, options).unwrap().unrecorded());
+    let (_, ended) =
+        run(kokone_sim::SimPort::new(&robot, &calibration, options).unwrap().unrecorded().ending_at_fall());
+    assert!(records > 400, "{records} /sim records in 5 s");
+    assert_eq!(quiet_records, 0, "unrecorded writes no /sim/state or /sim/tf");
+    assert_eq!(quiet, full, "unrecorded judges the same");
+    let fell_at = full.fell_at_s.expect("tilted 20°, it falls");
+    assert_eq!(ended.fell_at_s, Some(fell_at), "the same fall time");
+    assert!(ended.duration_s <= fell_at + 1e-9, "judged up to the fall: {} s, fell at {fell_at} s", ended.duration_s);
+    assert!(full.duration_s > fell_at + 3.0, "judged to the end without it: {} s", full.duration_s);
+    assert!(ended.max_tilt_rad <= full.max_tilt_rad);
+}

@@ -320,7 +320,8 @@ pub struct WorldResult {
     /// The forward speed achieved: the planned speed times the hip's travel over the planned
     /// travel, m/s.
     pub speed_m_s: f64,
-    /// The hip's largest tilt, rad.
+    /// The hip's largest tilt, rad (a fallen world's up to its fall: its physics stops there,
+    /// `SimPort::ending_at_fall`; so do the torque and slip below).
     pub max_tilt_rad: f64,
     /// The largest torque ÷ stall of any servo.
     pub max_torque_ratio: f64,
