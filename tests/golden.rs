@@ -113,9 +113,11 @@ fn golden_recordings_are_reproduced() {
 fn golden_recordings_stay_small() {
     for (name, ..) in GOLDEN {
         let len = std::fs::metadata(recordings().join(name)).map(|m| m.len()).unwrap_or(0);
-        // The balanced static walk is a whole cycle in the simulator as 20 ms ticks, each with
-        // its query, reading and corrections (1.9 MB); every other golden stays under 1 MiB.
-        let limit = if *name == "sim-walk-balanced.mcap" { 2 } else { 1 } * 1024 * 1024;
+        // The balanced walks are 20 ms ticks in the simulator, each with its query, reading and
+        // corrections, the hip's lowering too (the static walk's cycle 1.9 MB, the dynamic walk
+        // 1.05 MB); every other golden stays under 1 MiB.
+        let balanced = name.ends_with("-balanced.mcap");
+        let limit = if balanced { 2 } else { 1 } * 1024 * 1024;
         assert!(len > 0 && len < limit, "{name}: {len} bytes");
     }
 }

@@ -43,9 +43,16 @@ fn a_trial_prints_its_score_and_its_worlds_walk_again_from_their_flags() {
     let rec = kokone_log::read(&std::fs::read(&out).unwrap()).unwrap();
     let verdict: serde_json::Value = rec.on(Topic::SimVerdict).next().unwrap().decode().unwrap();
     assert_eq!(verdict["fell"].as_bool().unwrap(), !world["stood"].as_bool().unwrap(), "{verdict} {world}");
-    let tilt = verdict["max_tilt_rad"].as_f64().unwrap();
-    let want = world["max_tilt_rad"].as_f64().unwrap();
-    assert!((tilt - want).abs() < 1e-9, "kokone walk: largest tilt {tilt} rad, the trial's {want}");
+    if world["stood"].as_bool().unwrap() {
+        let tilt = verdict["max_tilt_rad"].as_f64().unwrap();
+        let want = world["max_tilt_rad"].as_f64().unwrap();
+        assert!((tilt - want).abs() < 1e-9, "kokone walk: largest tilt {tilt} rad, the trial's {want}");
+    } else {
+        // A trial's world ends at its fall (its tilt is up to it); the walk goes on after.
+        let at = verdict["fell_at_s"].as_f64().unwrap();
+        let want = world["fell_at_s"].as_f64().unwrap();
+        assert!((at - want).abs() < 1e-9, "kokone walk: fell at {at} s, the trial's world at {want} s");
+    }
     // The recording says it was balanced with the file's parameters.
     let params_msg: serde_json::Value = rec.on(Topic::PlanParams).next().unwrap().decode().unwrap();
     assert!(params_msg["balance"].is_object(), "{params_msg}");

@@ -33,7 +33,7 @@ use kokone_model::{LEG_JOINTS, LegJoints, Robot, Side};
 use kokone_ssc32::Calibration;
 use kokone_ssc32::board::VOLTS_PER_COUNT;
 use kokone_ssc32::protocol::Input;
-use nalgebra::{Matrix2, Vector2, Vector3};
+use nalgebra::{Isometry3, Matrix2, Translation3, UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Standard gravity, m/s².
@@ -124,6 +124,18 @@ pub struct BalanceParams {
     /// The complementary filter's time constant: how slowly the accelerometer's tilt corrects
     /// the integrated gyro, s.
     pub attitude_time_constant_s: f64,
+    /// Lean gain (roll, pitch), 1/s: before the plan first lifts a foot, while it holds the hip
+    /// still (a horizontal planned acceleration below `lean_below_m_s2`: lowering the hip,
+    /// standing before the walk), the attitude error is integrated into a lean that the whole
+    /// robot then holds, turned about the point between its feet, for the rest of the session —
+    /// the trunk upright over a slope or a tilt the model got wrong, the feet flat on the floor.
+    pub lean_gain_per_s: [f64; 2],
+    /// The lean's bound, rad.
+    pub max_lean_rad: f64,
+    /// The lean waits this long after the first reading, while the estimate settles, s.
+    pub lean_after_s: f64,
+    /// The planned horizontal hip acceleration below which the plan counts as still, m/s².
+    pub lean_below_m_s2: f64,
     /// Share of the trunk rotation the support hips make (roll, pitch): 0 all at the ankles; a
     /// negative roll share moves the hip sideways as a parallelogram instead of tilting it.
     pub hip_share: [f64; 2],
@@ -153,6 +165,10 @@ impl Default for BalanceParams {
             rate_gain_s: [0.03, 0.03],
             rate_cutoff_hz: 8.0,
             attitude_time_constant_s: 0.5,
+            lean_gain_per_s: [1.0, 1.0],
+            max_lean_rad: 0.1,
+            lean_after_s: 0.25,
+            lean_below_m_s2: 0.1,
             hip_share: [0.0, 0.0],
             swing_level_gain: 0.0,
             max_correction_rad: 0.15,
@@ -179,7 +195,11 @@ impl BalanceParams {
             range(["attitude_gain[0]", "attitude_gain[1]"][k], self.attitude_gain[k], -10.0, 10.0)?;
             range(["integral_gain_per_s[0]", "integral_gain_per_s[1]"][k], self.integral_gain_per_s[k], -100.0, 100.0)?;
             range(["rate_gain_s[0]", "rate_gain_s[1]"][k], self.rate_gain_s[k], -2.0, 2.0)?;
+            range(["lean_gain_per_s[0]", "lean_gain_per_s[1]"][k], self.lean_gain_per_s[k], 0.0, 100.0)?;
         }
+        range("max_lean_rad", self.max_lean_rad, 0.0, 0.5)?;
+        range("lean_after_s", self.lean_after_s, 0.0, 100.0)?;
+        range("lean_below_m_s2", self.lean_below_m_s2, 0.0, 100.0)?;
         range("integral_limit_rad_s", self.integral_limit_rad_s, 0.0, 10.0)?;
         range("rate_cutoff_hz", self.rate_cutoff_hz, 0.1, 1000.0)?;
         range("attitude_time_constant_s", self.attitude_time_constant_s, 0.01, 100.0)?;
@@ -478,6 +498,11 @@ pub struct Balance {
     attitude_rad: Option<Vector2<f64>>,
     rate_rad_s: Vector2<f64>,
     integral_rad_s: Vector2<f64>,
+    lean_rad: Vector2<f64>,
+    /// A tick has been on one foot: the lean holds from then on.
+    stepped: bool,
+    /// How long the estimate has run, s.
+    estimated_s: f64,
     corrections_rad: [LegJoints; 2],
     implausible: u32,
     fault: Option<String>,
@@ -496,6 +521,9 @@ impl Balance {
             attitude_rad: None,
             rate_rad_s: Vector2::zeros(),
             integral_rad_s: Vector2::zeros(),
+            lean_rad: Vector2::zeros(),
+            stepped: false,
+            estimated_s: 0.0,
             corrections_rad: [[0.0; LEG_JOINTS]; 2],
             implausible: 0,
             fault: None,
@@ -560,6 +588,15 @@ impl Balance {
             command = -(error.component_mul(&gain(p.attitude_gain))
                 + self.integral_rad_s.component_mul(&gain(p.integral_gain_per_s))
                 + self.rate_rad_s.component_mul(&gain(p.rate_gain_s)));
+            let [ax, ay, _] = tick.planned_acceleration_in_hip_m_s2;
+            if tick.support != Support::Double {
+                self.stepped = true;
+            }
+            if !self.stepped && self.estimated_s >= p.lean_after_s && ax.hypot(ay) < p.lean_below_m_s2 {
+                let bound = p.max_lean_rad;
+                self.lean_rad = (self.lean_rad + error.component_mul(&gain(p.lean_gain_per_s)) * dt)
+                    .map(|v| v.clamp(-bound, bound));
+            }
             let wanted = self.joint_corrections(tick, &command, &error);
             let step = self.params.max_correction_rate_rad_s * dt;
             for (k, leg) in wanted.iter().enumerate() {
@@ -590,6 +627,7 @@ impl Balance {
             attitude_rad: self.attitude_rad.unwrap_or_default().into(),
             rate_rad_s: self.rate_rad_s.into(),
             integral_rad_s: self.integral_rad_s.into(),
+            lean_rad: self.lean_rad.into(),
             trunk_command_rad: command.into(),
             joints: self.joint_names.clone(),
             corrections_rad: self.corrections_rad.iter().flatten().copied().collect(),
@@ -612,11 +650,15 @@ impl Balance {
         let rate = Vector2::new(wx, wy);
         let alpha = dt / (dt + 1.0 / (2.0 * std::f64::consts::PI * self.params.rate_cutoff_hz));
         self.rate_rad_s += (rate - self.rate_rad_s) * alpha;
+        self.estimated_s += dt;
         self.attitude_rad = Some(match self.attitude_rad {
             None => from_gravity,
             Some(a) => {
                 let predicted = a + rate * dt;
-                let k = dt / (self.params.attitude_time_constant_s + dt);
+                // Over the first time constant the filter averages the accelerometer's tilts
+                // (a first reading taken while the robot settles is soon outweighed), then
+                // trusts the gyro as set.
+                let k = dt / (self.params.attitude_time_constant_s.min(self.estimated_s) + dt);
                 predicted + (from_gravity - predicted) * k
             }
         });
@@ -626,6 +668,7 @@ impl Balance {
     /// `error` (a swing leg levels its foot), clamped.
     fn joint_corrections(&self, tick: &Tick, command: &Vector2<f64>, error: &Vector2<f64>) -> [LegJoints; 2] {
         let mut out = [[0.0; LEG_JOINTS]; 2];
+        let lean = self.lean_corrections(tick);
         let share = Vector2::from(self.params.hip_share);
         for (k, side) in Side::BOTH.into_iter().enumerate() {
             let supports = match tick.support {
@@ -652,12 +695,42 @@ impl Balance {
                     out[k][pair.1] = d.y;
                 }
             }
+            if let Some(lean) = &lean[k] {
+                for (c, d) in out[k].iter_mut().zip(lean) {
+                    *c += d;
+                }
+            }
             let limit = self.params.max_correction_rad;
-            for c in &mut out[k] {
-                *c = c.clamp(-limit, limit);
+            // Never past a joint's range: the guard would refuse the tick and stop the session.
+            for ((c, spec), q) in out[k].iter_mut().zip(&self.robot.leg(side).joints).zip(&tick.joints_rad[k]) {
+                *c = c.clamp(-limit, limit).clamp(spec.min_rad - q, spec.max_rad - q).clamp(-limit, limit);
             }
         }
         out
+    }
+
+    /// Each leg's joint change that turns the whole robot by the lean about the point between
+    /// its feet (the trunk upright again, the feet parallel to the floor, the legs' lengths
+    /// changed as needed: in double support the ankles alone would only move the hip sideways);
+    /// `None` for a leg the closed form cannot reach there (it keeps the plan's joints).
+    fn lean_corrections(&self, tick: &Tick) -> [Option<LegJoints>; 2] {
+        if self.lean_rad.norm() == 0.0 {
+            return [None, None];
+        }
+        let legs = Side::BOTH.map(|side| self.robot.leg(side));
+        let feet = [0, 1].map(|k| legs[k].hip_from_foot(&tick.joints_rad[k]));
+        let pivot = (feet[0].translation.vector + feet[1].translation.vector) / 2.0;
+        // The trunk turns by −lean in the world, so the world turns by +lean in the trunk.
+        let turn = UnitQuaternion::from_euler_angles(self.lean_rad.x, self.lean_rad.y, 0.0);
+        [0, 1].map(|k| {
+            let f = &feet[k];
+            let moved = Isometry3::from_parts(
+                Translation3::from(pivot + turn * (f.translation.vector - pivot)),
+                turn * f.rotation,
+            );
+            let q = legs[k].ik_nearest(&moved, &tick.joints_rad[k]).ok()?;
+            Some(std::array::from_fn(|j| q[j] - tick.joints_rad[k][j]))
+        })
     }
 }
 

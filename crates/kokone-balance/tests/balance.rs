@@ -238,3 +238,60 @@ proptest! {
         }
     }
 }
+
+/// Standing on both feet with the knees bent, the hip 2 cm lower than neutral.
+fn crouched(robot: &Robot) -> Tick {
+    let joints = Side::BOTH.map(|side| {
+        let leg = robot.leg(side);
+        let mut foot = leg.hip_from_foot(&leg.neutral());
+        foot.translation.vector.z += 0.02;
+        leg.ik_nearest(&foot, &leg.neutral()).unwrap()
+    });
+    Tick { joints_rad: joints, ..tick(robot, Support::Double) }
+}
+
+#[test]
+fn the_lean_takes_out_a_tilt_measured_still_and_holds_it_once_a_foot_lifts() {
+    let (robot, calibration) = kokone();
+    let imu = Imu::new(&robot, &calibration).unwrap();
+    let params = BalanceParams { rate_gain_s: [0.0, 0.0], ..BalanceParams::default() };
+    assert_eq!(params.lean_gain_per_s, [1.0, 1.0]);
+    let mut stage = Balance::new(&robot, params).unwrap();
+    let still = crouched(&robot);
+    let roll = 3f64.to_radians();
+    let mut out = None;
+    for _ in 0..50 {
+        let mut r = read(&imu, &counts(&robot, tilted(roll, 0.0), [0.0, 0.0]));
+        out = Some(stage.step(&still, &mut r).unwrap());
+    }
+    let out = out.unwrap();
+    // The error (within a count, 1.4°) integrated over the second after the 0.25 s wait.
+    let lean = out.lean_rad;
+    assert!(lean[0] > 0.0 && (lean[0] - roll * 0.75).abs() < 1.4f64.to_radians() * 0.75, "{lean:?}");
+    assert!(lean[1].abs() < 1.4f64.to_radians() * 0.75, "{lean:?}");
+    // The whole robot turns about the point between its feet: each foot, seen from the hip,
+    // turns by +lean about x (the trunk by −lean in the world), and stays within its range.
+    for (k, side) in Side::BOTH.into_iter().enumerate() {
+        let leg = robot.leg(side);
+        let q: [f64; 6] = std::array::from_fn(|j| still.joints_rad[k][j] + out.corrections_rad[6 * k + j]);
+        leg.check_range(&q).unwrap();
+        let turned = leg.hip_from_foot(&still.joints_rad[k]).rotation.inverse() * leg.hip_from_foot(&q).rotation;
+        let (r, p, _) = turned.euler_angles();
+        assert!((r - lean[0]).abs() < 1e-3 && (p - lean[1]).abs() < 1e-3, "{side}: turned by {r}, {p}; lean {lean:?}");
+    }
+    // A foot lifts: the lean holds from then on, whatever the tilt.
+    let mut r = read(&imu, &counts(&robot, tilted(roll, 0.0), [0.0, 0.0]));
+    stage.step(&Tick { support: Support::Left, ..still.clone() }, &mut r).unwrap();
+    for _ in 0..20 {
+        let mut r = read(&imu, &counts(&robot, tilted(-roll, 0.0), [0.0, 0.0]));
+        let again = stage.step(&still, &mut r).unwrap();
+        assert_eq!(again.lean_rad, lean);
+    }
+    // A hip the plan moves (a walk's sway) does not lean either.
+    let mut moving = Balance::new(&robot, params).unwrap();
+    let swaying = Tick { planned_acceleration_in_hip_m_s2: [0.0, 0.5, 0.0], ..still.clone() };
+    for _ in 0..50 {
+        let mut r = read(&imu, &counts(&robot, tilted(roll, 0.0), [0.0, 0.0]));
+        assert_eq!(moving.step(&swaying, &mut r).unwrap().lean_rad, [0.0, 0.0]);
+    }
+}

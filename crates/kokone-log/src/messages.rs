@@ -332,6 +332,10 @@ pub struct BalanceTick {
     pub rate_rad_s: [f64; 2],
     /// The attitude error's integral (roll, pitch), rad·s.
     pub integral_rad_s: [f64; 2],
+    /// The lean every leg holds (roll, pitch), rad: the attitude error integrated while the
+    /// plan held still (0 in recordings made before it existed).
+    #[serde(default)]
+    pub lean_rad: [f64; 2],
     /// The rotation of the trunk relative to the support foot asked for (roll, pitch), rad.
     pub trunk_command_rad: [f64; 2],
     /// The corrected joints.

@@ -465,7 +465,7 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
 
     /// How many ticks (frames) a pose is sent as.
     fn ticks_of(&self, pose: &PlannedPose) -> u32 {
-        if self.config.stream {
+        if self.config.stream && self.balance.is_none() {
             1
         } else if self.balance.is_some() {
             let n = (pose.duration_s / BALANCE_TICK_S).round();
@@ -866,7 +866,14 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             for (name, c) in out.joints.iter().zip(&out.corrections_rad) {
                 self.summary.max_balance_correction_rad = self.summary.max_balance_correction_rad.max(c.abs());
                 if let Some(slot) = angles.iter_mut().find(|(n, _)| n == name) {
-                    slot.1 += c;
+                    // A correction never takes a joint past its range (the guard would refuse
+                    // the tick): it stops at the range's end.
+                    let range = Side::BOTH
+                        .iter()
+                        .flat_map(|s| &self.robot.leg(*s).joints)
+                        .find(|j| &j.name == name)
+                        .map_or((f64::NEG_INFINITY, f64::INFINITY), |j| (j.min_rad, j.max_rad));
+                    slot.1 = (slot.1 + c).clamp(range.0.min(slot.1), range.1.max(slot.1));
                 }
             }
             let frame = self.encode_frame(pose.index, &angles, step_s, self.ns(at_s))?;
