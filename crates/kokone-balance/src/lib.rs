@@ -18,7 +18,12 @@
 //!    gyro feedback of Darwin-OP and ROBOTIS-OP3 (rate to ankle and hip, low-passed) with an
 //!    attitude term that takes out what the model got wrong (droop, a slope). A swing leg's
 //!    ankle keeps its foot level under a tilted trunk. The joints' axes come from the robot
-//!    model at the tick's joints, so the signs follow the description, not a table.
+//!    model at the tick's joints, so the signs follow the description, not a table. Before
+//!    the plan first lifts a foot, while it holds the hip still, the attitude error is also
+//!    integrated into a lean that the whole robot holds from then on: every leg's foot turned
+//!    about the point between the feet by the closed-form IK (in double support the ankles
+//!    alone would only move the hip sideways), so the trunk stands upright over a slope or a
+//!    tilt the model got wrong. No correction takes a joint past its range.
 //! 3. A fault ends the closed loop for the rest of the session: the corrections fade to zero
 //!    ([`OnFault::OpenLoop`]) or the stage refuses the tick ([`OnFault::Stop`]: the session
 //!    stops, the servos holding the last frame); either way it is said on `/log`.
@@ -594,8 +599,12 @@ impl Balance {
             }
             if !self.stepped && self.estimated_s >= p.lean_after_s && ax.hypot(ay) < p.lean_below_m_s2 {
                 let bound = p.max_lean_rad;
-                self.lean_rad = (self.lean_rad + error.component_mul(&gain(p.lean_gain_per_s)) * dt)
+                let lean = (self.lean_rad + error.component_mul(&gain(p.lean_gain_per_s)) * dt)
                     .map(|v| v.clamp(-bound, bound));
+                // No further than both legs can turn the robot (a straight knee cannot lengthen).
+                if self.lean_corrections(tick, &lean).is_some() {
+                    self.lean_rad = lean;
+                }
             }
             let wanted = self.joint_corrections(tick, &command, &error);
             let step = self.params.max_correction_rate_rad_s * dt;
@@ -668,7 +677,7 @@ impl Balance {
     /// `error` (a swing leg levels its foot), clamped.
     fn joint_corrections(&self, tick: &Tick, command: &Vector2<f64>, error: &Vector2<f64>) -> [LegJoints; 2] {
         let mut out = [[0.0; LEG_JOINTS]; 2];
-        let lean = self.lean_corrections(tick);
+        let lean = self.lean_corrections(tick, &self.lean_rad);
         let share = Vector2::from(self.params.hip_share);
         for (k, side) in Side::BOTH.into_iter().enumerate() {
             let supports = match tick.support {
@@ -695,8 +704,8 @@ impl Balance {
                     out[k][pair.1] = d.y;
                 }
             }
-            if let Some(lean) = &lean[k] {
-                for (c, d) in out[k].iter_mut().zip(lean) {
+            if let Some(lean) = &lean {
+                for (c, d) in out[k].iter_mut().zip(&lean[k]) {
                     *c += d;
                 }
             }
@@ -712,17 +721,18 @@ impl Balance {
     /// Each leg's joint change that turns the whole robot by the lean about the point between
     /// its feet (the trunk upright again, the feet parallel to the floor, the legs' lengths
     /// changed as needed: in double support the ankles alone would only move the hip sideways);
-    /// `None` for a leg the closed form cannot reach there (it keeps the plan's joints).
-    fn lean_corrections(&self, tick: &Tick) -> [Option<LegJoints>; 2] {
-        if self.lean_rad.norm() == 0.0 {
-            return [None, None];
+    /// `None` if the closed form cannot reach it for a leg (then neither leg leans this tick:
+    /// one leg alone would tip the robot).
+    fn lean_corrections(&self, tick: &Tick, lean_rad: &Vector2<f64>) -> Option<[LegJoints; 2]> {
+        if lean_rad.norm() == 0.0 {
+            return Some([[0.0; LEG_JOINTS]; 2]);
         }
         let legs = Side::BOTH.map(|side| self.robot.leg(side));
         let feet = [0, 1].map(|k| legs[k].hip_from_foot(&tick.joints_rad[k]));
         let pivot = (feet[0].translation.vector + feet[1].translation.vector) / 2.0;
         // The trunk turns by −lean in the world, so the world turns by +lean in the trunk.
-        let turn = UnitQuaternion::from_euler_angles(self.lean_rad.x, self.lean_rad.y, 0.0);
-        [0, 1].map(|k| {
+        let turn = UnitQuaternion::from_euler_angles(lean_rad.x, lean_rad.y, 0.0);
+        let [right, left] = [0, 1].map(|k| {
             let f = &feet[k];
             let moved = Isometry3::from_parts(
                 Translation3::from(pivot + turn * (f.translation.vector - pivot)),
@@ -730,7 +740,8 @@ impl Balance {
             );
             let q = legs[k].ik_nearest(&moved, &tick.joints_rad[k]).ok()?;
             Some(std::array::from_fn(|j| q[j] - tick.joints_rad[k][j]))
-        })
+        });
+        Some([right?, left?])
     }
 }
 

@@ -287,6 +287,20 @@ fn the_lean_takes_out_a_tilt_measured_still_and_holds_it_once_a_foot_lifts() {
         let again = stage.step(&still, &mut r).unwrap();
         assert_eq!(again.lean_rad, lean);
     }
+    // Straight knees cannot lengthen: the lean goes no further than both legs can turn the
+    // robot, and never one leg alone.
+    let mut straight = Balance::new(&robot, params).unwrap();
+    let neutral = tick(&robot, Support::Double);
+    for _ in 0..100 {
+        let mut r = read(&imu, &counts(&robot, tilted(roll, 0.0), [0.0, 0.0]));
+        let out = straight.step(&neutral, &mut r).unwrap();
+        let moved = [&out.corrections_rad[..6], &out.corrections_rad[6..]].map(|c| c.iter().any(|v| v.abs() > 1e-12));
+        assert_eq!(moved[0], moved[1], "one leg leans alone: {:?}", out.corrections_rad);
+        for (k, side) in Side::BOTH.into_iter().enumerate() {
+            let q: [f64; 6] = std::array::from_fn(|j| neutral.joints_rad[k][j] + out.corrections_rad[6 * k + j]);
+            robot.leg(side).check_range(&q).unwrap();
+        }
+    }
     // A hip the plan moves (a walk's sway) does not lean either.
     let mut moving = Balance::new(&robot, params).unwrap();
     let swaying = Tick { planned_acceleration_in_hip_m_s2: [0.0, 0.5, 0.0], ..still.clone() };
