@@ -184,18 +184,27 @@ pub fn zmp_reference(request: &FootstepRequest, steps: &[Footstep], total_s: f64
 
 /// A swing foot's position at `tau` ∈ [0, 1] of its swing from `from` to `to` (floor points, m),
 /// lifted `lift_m` at mid-swing: horizontally the minimum-jerk profile `10τ³ − 15τ⁴ + 6τ⁵`,
-/// vertically `64 τ³ (1 − τ)³ × lift`; position, velocity and acceleration are continuous and
-/// the velocity is zero at lift-off and touch-down.
-pub fn swing_foot(from: [f64; 2], to: [f64; 2], lift_m: f64, tau: f64) -> [f64; 3] {
+/// vertically `(4τ(1 − τ))^p × lift` (`p` = `lift_exponent`; at 3, `64 τ³ (1 − τ)³ × lift`,
+/// position, velocity and acceleration are continuous and the velocity is zero at lift-off and
+/// touch-down; at 2 or more the vertical velocity is zero there).
+pub fn swing_foot(from: [f64; 2], to: [f64; 2], lift_m: f64, lift_exponent: f64, tau: f64) -> [f64; 3] {
     let t = tau.clamp(0.0, 1.0);
     let s = min_jerk(t);
-    let z = 64.0 * (t * (1.0 - t)).powi(3) * lift_m;
+    let shape =
+        if lift_exponent == 3.0 { 64.0 * (t * (1.0 - t)).powi(3) } else { (4.0 * t * (1.0 - t)).powf(lift_exponent) };
+    let z = shape * lift_m;
     [from[0] + s * (to[0] - from[0]), from[1] + s * (to[1] - from[1]), z]
 }
 
 /// Where both feet are at time `t` (right, left; x, y, z in m): on the floor at their latest
 /// footstep, or swinging ([`swing_foot`]) during their step's single support.
-pub fn feet_at(request: &FootstepRequest, steps: &[Footstep], lift_m: f64, t: f64) -> [[f64; 3]; 2] {
+pub fn feet_at(
+    request: &FootstepRequest,
+    steps: &[Footstep],
+    lift_m: f64,
+    lift_exponent: f64,
+    t: f64,
+) -> [[f64; 3]; 2] {
     let t_step = request.step_time_s;
     let t_double = t_step * request.double_support_fraction;
     let mut feet = [steps[0].position_m, steps[1].position_m].map(|p| [p[0], p[1], 0.0]);
@@ -206,7 +215,8 @@ pub fn feet_at(request: &FootstepRequest, steps: &[Footstep], lift_m: f64, t: f6
             feet[i] = [s.position_m[0], s.position_m[1], 0.0];
         } else if t > lift_off {
             let from = [feet[i][0], feet[i][1]];
-            feet[i] = swing_foot(from, s.position_m, lift_m, (t - lift_off) / (s.down_from_s - lift_off));
+            feet[i] =
+                swing_foot(from, s.position_m, lift_m, lift_exponent, (t - lift_off) / (s.down_from_s - lift_off));
         } else {
             break;
         }
@@ -299,21 +309,37 @@ mod tests {
     #[test]
     fn a_swing_starts_and_stops_at_rest_and_peaks_at_the_lift() {
         let (a, b) = ([0.0, -0.0225], [0.03, -0.0225]);
-        assert_eq!(swing_foot(a, b, 0.01, 0.0), [0.0, -0.0225, 0.0]);
-        assert_eq!(swing_foot(a, b, 0.01, 1.0), [0.03, -0.0225, 0.0]);
-        let mid = swing_foot(a, b, 0.01, 0.5);
+        assert_eq!(swing_foot(a, b, 0.01, 3.0, 0.0), [0.0, -0.0225, 0.0]);
+        assert_eq!(swing_foot(a, b, 0.01, 3.0, 1.0), [0.03, -0.0225, 0.0]);
+        let mid = swing_foot(a, b, 0.01, 3.0, 0.5);
         assert!((mid[2] - 0.01).abs() < 1e-15 && (mid[0] - 0.015).abs() < 1e-15, "{mid:?}");
         let h = 1e-6;
         for tau in [0.0, 1.0 - h] {
-            let (p, q) = (swing_foot(a, b, 0.01, tau), swing_foot(a, b, 0.01, tau + h));
+            let (p, q) = (swing_foot(a, b, 0.01, 3.0, tau), swing_foot(a, b, 0.01, 3.0, tau + h));
             let speed = ((q[0] - p[0]).hypot(q[2] - p[2])) / h;
             assert!(speed < 1e-6, "at rest at {tau}: {speed}");
         }
         // Never below the floor, never beyond its ends.
         for k in 0..=100 {
-            let p = swing_foot(a, b, 0.01, f64::from(k) / 100.0);
+            let p = swing_foot(a, b, 0.01, 3.0, f64::from(k) / 100.0);
             assert!(p[2] >= 0.0 && (0.0..=0.03).contains(&p[0]), "{p:?}");
         }
+    }
+
+    #[test]
+    fn the_lift_exponent_shapes_the_swing_and_keeps_its_peak() {
+        let (a, b) = ([0.0, 0.0], [0.03, 0.0]);
+        let at = |p: f64, tau: f64| swing_foot(a, b, 0.01, p, tau)[2];
+        for p in [1.0, 2.0, 3.0, 4.5, 8.0] {
+            assert!((at(p, 0.5) - 0.01).abs() < 1e-15, "peak at {p}");
+            assert_eq!(at(p, 0.0), 0.0);
+            assert_eq!(at(p, 1.0), 0.0);
+            // (4·0.25·0.75)^p of the lift a quarter into the swing.
+            assert!((at(p, 0.25) - 0.01 * 0.75f64.powf(p)).abs() < 1e-15, "{p}");
+        }
+        // Lower lifts sooner, higher keeps the foot low longer; 3 is the old profile exactly.
+        assert!(at(1.5, 0.2) > at(3.0, 0.2) && at(3.0, 0.2) > at(6.0, 0.2));
+        assert_eq!(at(3.0, 0.3), 64.0 * (0.3f64 * 0.7).powi(3) * 0.01);
     }
 
     #[test]
@@ -324,10 +350,10 @@ mod tests {
         // The fastest swing: two step lengths in the 0.24 s of single support, at the
         // minimum-jerk profile's peak of 1.875 × the mean speed (4.7 mm in 10 ms), plus the lift.
         let bound = 1.875 * 2.0 * r.step_length_m() / 0.24 * period + 0.001;
-        let mut previous = feet_at(&r, &steps, 0.01, 0.0);
+        let mut previous = feet_at(&r, &steps, 0.01, 3.0, 0.0);
         for k in 1..=((total / period).round() as usize) {
             let t = k as f64 * period;
-            let feet = feet_at(&r, &steps, 0.01, t);
+            let feet = feet_at(&r, &steps, 0.01, 3.0, t);
             assert!(feet[0][2] == 0.0 || feet[1][2] == 0.0, "one foot down at {t}: {feet:?}");
             for (f, p) in feet.iter().zip(&previous) {
                 let moved = (f[0] - p[0]).hypot(f[2] - p[2]);
@@ -335,7 +361,7 @@ mod tests {
             }
             previous = feet;
         }
-        let end = feet_at(&r, &steps, 0.01, total);
+        let end = feet_at(&r, &steps, 0.01, 3.0, total);
         assert_eq!(end[0][..2], steps[6].position_m[..]);
         assert_eq!(end[1][..2], steps[7].position_m[..]);
     }

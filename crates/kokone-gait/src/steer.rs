@@ -294,6 +294,7 @@ struct Timing {
     /// [`MIN_FOOT_GAP_M`] if that is less.
     gap_m: f64,
     lift_m: f64,
+    lift_exponent: f64,
     step_s: f64,
 }
 
@@ -355,7 +356,7 @@ impl Gait {
             let local = k - s.start;
             if local >= timing.double {
                 let tau = (local - timing.double) as f64 / (timing.step - timing.double) as f64;
-                let p = swing_foot(s.from.position_m, s.to.position_m, timing.lift_m, tau);
+                let p = swing_foot(s.from.position_m, s.to.position_m, timing.lift_m, timing.lift_exponent, tau);
                 let u = min_jerk(tau);
                 let yaw_rad = s.from.yaw_rad + u * wrap(s.to.yaw_rad - s.from.yaw_rad);
                 // Off the floor once it has left; on it again as it lands.
@@ -527,6 +528,7 @@ impl<'r> Steer<'r> {
             width_m: f.step_width_m,
             gap_m: (f.step_width_m - robot.description().foot.width_m).max(MIN_FOOT_GAP_M),
             lift_m: params.lift_m,
+            lift_exponent: params.swing_lift_exponent,
             step_s: f.step_time_s,
         };
         let half = f.step_width_m / 2.0;

@@ -31,6 +31,10 @@ pub struct ZmpWalkParams {
     pub hip_height_m: f64,
     /// How high a swing foot rises at mid-swing, m.
     pub lift_m: f64,
+    /// The swing's lift profile: the foot's height is `lift · (4τ(1 − τ))^p` at `τ` of its
+    /// swing, so 3 (the default) lifts and lands it gently, lower lifts it sooner and higher
+    /// keeps it low near the floor longer. 1 to 8.
+    pub swing_lift_exponent: f64,
     /// The control period: one pose (one SSC-32 frame) each, s.
     pub period_s: f64,
     /// Time to lower the hip from the neutral stance to `hip_height_m` before the walk, s.
@@ -54,6 +58,7 @@ impl Default for ZmpWalkParams {
             footsteps: FootstepRequest::default(),
             hip_height_m: 0.208,
             lift_m: 0.01,
+            swing_lift_exponent: 3.0,
             period_s: 0.02,
             lower_s: 1.0,
             q_e: 1.0,
@@ -117,6 +122,12 @@ impl ZmpWalkParams {
         self.footsteps.validate()?;
         check("hip_height_m", self.hip_height_m, self.hip_height_m > 0.0, "a positive height")?;
         check("lift_m", self.lift_m, (0.0..=0.1).contains(&self.lift_m), "0 to 0.1 m")?;
+        check(
+            "swing_lift_exponent",
+            self.swing_lift_exponent,
+            (1.0..=8.0).contains(&self.swing_lift_exponent),
+            "1 to 8",
+        )?;
         check("period_s", self.period_s, (0.005..=0.1).contains(&self.period_s), "5 to 100 ms")?;
         check("lower_s", self.lower_s, self.lower_s > 0.0 && self.lower_s <= 10.0, "above 0, at most 10 s")?;
         let ticks = (2.0 * footsteps::STANDING_S + self.footsteps.step_time_s * f64::from(self.footsteps.steps))
@@ -162,7 +173,7 @@ pub fn plan_zmp_walk(robot: &Robot, params: &ZmpWalkParams) -> Result<ZmpWalk, G
     for k in 0..reference.len() {
         let t = k as f64 * period;
         let index = u32::try_from(k + 1).unwrap_or(u32::MAX);
-        let feet_m = footsteps::feet_at(&params.footsteps, &steps, params.lift_m, t);
+        let feet_m = footsteps::feet_at(&params.footsteps, &steps, params.lift_m, params.swing_lift_exponent, t);
         let feet = feet_m.map(foot_at);
         let on_floor = feet_m.map(|p| p[2] <= 1e-9);
         let support = match on_floor {
@@ -348,6 +359,20 @@ mod tests {
         assert!((last - 0.015 * 18.5).abs() < 1e-9, "{last}");
         let end = walk.ticks.last().unwrap().robot_com_m[0];
         assert!((end - last).abs() < 0.002, "{end}");
+    }
+
+    #[test]
+    fn a_lift_exponent_outside_1_to_8_is_refused_and_a_sharper_swing_still_plans() {
+        let robot = Robot::kokone();
+        for bad in [0.5, 9.0, f64::NAN] {
+            let p = ZmpWalkParams { swing_lift_exponent: bad, ..ZmpWalkParams::default() };
+            let err = plan_zmp_walk(&robot, &p).unwrap_err();
+            assert!(matches!(err, GaitError::InvalidParameter { parameter: "swing_lift_exponent", .. }), "{err}");
+        }
+        let p = ZmpWalkParams { swing_lift_exponent: 5.0, ..ZmpWalkParams::default() };
+        let walk = plan_zmp_walk(&robot, &p).unwrap();
+        let lifted = walk.poses.iter().map(|q| q.world_from_right_foot.translation.z).fold(0.0, f64::max);
+        assert!(lifted > 0.009 && lifted <= 0.0101, "{lifted}");
     }
 
     #[test]
