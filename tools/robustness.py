@@ -37,8 +37,7 @@ CONDITIONS = [
 ]
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-# The steered walk: 5 cm/s ahead for 6 s, then a stop (its footsteps planned online, so the
-# closed loop can place a capture step).
+# The steered walk: 5 cm/s ahead for 6 s, then a stop (its footsteps planned tick by tick).
 WALKS = {
     "static": ["--gait", "static"],
     "zmp": ["--gait", "zmp"],
@@ -58,10 +57,10 @@ def run(kokone, args):
         p = subprocess.run([kokone, "walk", *args, "--sim", "--out", out], capture_output=True, text=True)
         verdict = next((m for _, _, m in messages(out, ["/sim/verdict"])), None) if os.path.exists(out) else None
         balance = [m for _, _, m in messages(out, ["/control/balance"])] if os.path.exists(out) else []
-        last = (p.stderr.strip().splitlines() or ["no verdict"])[-1]
-        if verdict is None or (p.returncode != 0 and "fell" not in last):
-            # The session refused or stopped (a joint out of range, say): not a stand.
-            return {"error": last}
+        if verdict is None or p.returncode not in (0, 4):
+            # The session refused or stopped (a joint out of range, say): not a stand. Exit 4 is
+            # a simulated fall, which the verdict says.
+            return {"error": (p.stderr.strip().splitlines() or ["no verdict"])[-1]}
         corr = max((abs(c) for b in balance for c in b["corrections_rad"]), default=0.0)
         faults = [b["fault"] for b in balance if b.get("fault")]
         return {

@@ -23,7 +23,7 @@
 //!    integrated into a lean that the whole robot holds from then on: every leg's foot turned
 //!    about the point between the feet by the closed-form IK (in double support the ankles
 //!    alone would only move the hip sideways), so the trunk stands upright over a slope or a
-//!    tilt the model got wrong. No correction takes a joint past its range.
+//!    tilt the model got wrong (the session stops a correction at its joint's range).
 //! 3. A fault ends the closed loop for the rest of the session: the corrections fade to zero
 //!    ([`OnFault::OpenLoop`]) or the stage refuses the tick ([`OnFault::Stop`]: the session
 //!    stops, the servos holding the last frame); either way it is said on `/log`.
@@ -597,16 +597,19 @@ impl Balance {
             if tick.support != Support::Double {
                 self.stepped = true;
             }
+            let mut lean_joints = None;
             if !self.stepped && self.estimated_s >= p.lean_after_s && ax.hypot(ay) < p.lean_below_m_s2 {
                 let bound = p.max_lean_rad;
                 let lean = (self.lean_rad + error.component_mul(&gain(p.lean_gain_per_s)) * dt)
                     .map(|v| v.clamp(-bound, bound));
                 // No further than both legs can turn the robot (a straight knee cannot lengthen).
-                if self.lean_corrections(tick, &lean).is_some() {
+                lean_joints = self.lean_corrections(tick, &lean);
+                if lean_joints.is_some() {
                     self.lean_rad = lean;
                 }
             }
-            let wanted = self.joint_corrections(tick, &command, &error);
+            let lean_joints = lean_joints.or_else(|| self.lean_corrections(tick, &self.lean_rad));
+            let wanted = self.joint_corrections(tick, &command, &error, lean_joints.as_ref());
             let step = self.params.max_correction_rate_rad_s * dt;
             for (k, leg) in wanted.iter().enumerate() {
                 for (j, w) in leg.iter().enumerate() {
@@ -675,9 +678,14 @@ impl Balance {
 
     /// Each leg's joint corrections for a trunk rotation `command` (support legs) and a tilt
     /// `error` (a swing leg levels its foot), clamped.
-    fn joint_corrections(&self, tick: &Tick, command: &Vector2<f64>, error: &Vector2<f64>) -> [LegJoints; 2] {
+    fn joint_corrections(
+        &self,
+        tick: &Tick,
+        command: &Vector2<f64>,
+        error: &Vector2<f64>,
+        lean: Option<&[LegJoints; 2]>,
+    ) -> [LegJoints; 2] {
         let mut out = [[0.0; LEG_JOINTS]; 2];
-        let lean = self.lean_corrections(tick, &self.lean_rad);
         let share = Vector2::from(self.params.hip_share);
         for (k, side) in Side::BOTH.into_iter().enumerate() {
             let supports = match tick.support {
@@ -704,15 +712,14 @@ impl Balance {
                     out[k][pair.1] = d.y;
                 }
             }
-            if let Some(lean) = &lean {
+            if let Some(lean) = lean {
                 for (c, d) in out[k].iter_mut().zip(&lean[k]) {
                     *c += d;
                 }
             }
             let limit = self.params.max_correction_rad;
-            // Never past a joint's range: the guard would refuse the tick and stop the session.
-            for ((c, spec), q) in out[k].iter_mut().zip(&self.robot.leg(side).joints).zip(&tick.joints_rad[k]) {
-                *c = c.clamp(-limit, limit).clamp(spec.min_rad - q, spec.max_rad - q).clamp(-limit, limit);
+            for c in &mut out[k] {
+                *c = c.clamp(-limit, limit);
             }
         }
         out

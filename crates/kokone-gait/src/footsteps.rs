@@ -190,6 +190,7 @@ pub fn zmp_reference(request: &FootstepRequest, steps: &[Footstep], total_s: f64
 pub fn swing_foot(from: [f64; 2], to: [f64; 2], lift_m: f64, lift_exponent: f64, tau: f64) -> [f64; 3] {
     let t = tau.clamp(0.0, 1.0);
     let s = min_jerk(t);
+    // At 3 the profile as it always was, to the last bit (goldens, seeded studies).
     let shape =
         if lift_exponent == 3.0 { 64.0 * (t * (1.0 - t)).powi(3) } else { (4.0 * t * (1.0 - t)).powf(lift_exponent) };
     let z = shape * lift_m;

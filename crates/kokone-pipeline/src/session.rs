@@ -465,11 +465,12 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
 
     /// How many ticks (frames) a pose is sent as.
     fn ticks_of(&self, pose: &PlannedPose) -> u32 {
-        if self.config.stream && self.balance.is_none() {
-            1
-        } else if self.balance.is_some() {
+        if self.balance.is_some() {
+            // Streamed or not: a longer pose (the hip's lowering) is read and corrected too.
             let n = (pose.duration_s / BALANCE_TICK_S).round();
             if n.is_finite() && n >= 1.0 { n.min(1e6) as u32 } else { 1 }
+        } else if self.config.stream {
+            1
         } else {
             self.config.ease_steps.max(1)
         }
@@ -863,17 +864,14 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
                 );
                 log_line(&mut self.recorder, reading_t, LogLevel::Warning, &line)?;
             }
-            for (name, c) in out.joints.iter().zip(&out.corrections_rad) {
+            // The corrections are the legs' joints in the robot's order (right leg, then left).
+            let legs = Side::BOTH.iter().flat_map(|s| &self.robot.leg(*s).joints);
+            for (spec, c) in legs.zip(&out.corrections_rad) {
                 self.summary.max_balance_correction_rad = self.summary.max_balance_correction_rad.max(c.abs());
-                if let Some(slot) = angles.iter_mut().find(|(n, _)| n == name) {
+                if let Some(slot) = angles.iter_mut().find(|(n, _)| *n == spec.name) {
                     // A correction never takes a joint past its range (the guard would refuse
                     // the tick): it stops at the range's end.
-                    let range = Side::BOTH
-                        .iter()
-                        .flat_map(|s| &self.robot.leg(*s).joints)
-                        .find(|j| &j.name == name)
-                        .map_or((f64::NEG_INFINITY, f64::INFINITY), |j| (j.min_rad, j.max_rad));
-                    slot.1 = (slot.1 + c).clamp(range.0.min(slot.1), range.1.max(slot.1));
+                    slot.1 = (slot.1 + c).clamp(spec.min_rad.min(slot.1), spec.max_rad.max(slot.1));
                 }
             }
             let frame = self.encode_frame(pose.index, &angles, step_s, self.ns(at_s))?;
