@@ -12,11 +12,15 @@ Checks (exit 1 if any fails):
    first reading.
 4. The stance held on that slope (`run --targets recordings/targets/stance-10s.json
    --balance`): the median of each count from 3 s to 9 s, settled, within 2 counts.
-5. A fall, printed, not checked: the same stance started 20° forward about the soles' front
+5. The board itself, open loop and lock-step: the dynamic walk's bytes as the built-in emulator
+   took them, fed at their times to the MuJoCo board (`mujoco_ssc32.py --replay`), stand, with
+   the largest tilt within 2° of kokone-sim's on the same walk — the board written from the
+   manual moves the servos as kokone-ssc32's board model does.
+6. A fall, printed, not checked: the same stance started 20° forward about the soles' front
    edge falls on its front in both engines; how far apart the two engines' counts are at the
-   same time after the first reading, and at best within ±20 ms of it, until the balance stage
-   takes the readings for a fault (the accelerometer far from 1 g: ~0.35 s in) and stops
-   reading. The robot is already rotating at its first reading, 40 ms in, so no still state
+   same time after the first reading, and at best within ±20 ms of it, for as long as the
+   balance stage reads (up to 10 s; until a fault if it takes the impact for one, which it does
+   in some runs). The robot is already rotating at its first reading, 40 ms in, so no still state
    of a fall is left to compare within 2 counts.
 
 Usage: check_mujoco_loop.py [--kokone PATH]
@@ -124,6 +128,17 @@ def main():
         sim_s = in_kokone_sim(a.kokone, d, "stance-sim", stance + ["--sim-slope-deg", "0,5"], command="run")
         a2, b2 = settled(mj_s, 3.0, 9.0), settled(sim_s, 3.0, 9.0)
         check(gap(a2, b2) <= 2, f"the stance settled on a 5° sideways slope (median, 3–9 s): MuJoCo counts {a2}, kokone-sim {b2}")
+        open_walk = ["--gait", "zmp", "--solver", "analytic"]
+        emu = os.path.join(d, "open-emulator.mcap")
+        subprocess.run([a.kokone, "walk", *open_walk, "--out", emu], capture_output=True, check=True)
+        lock = json.loads(subprocess.run([sys.executable, os.path.join(HERE, "mujoco_ssc32.py"), "--kokone", a.kokone,
+                                          "--replay", emu, "--duration-s", "13"], capture_output=True, check=True, text=True).stdout)
+        sim_o = in_kokone_sim(a.kokone, d, "open-sim", open_walk)
+        sim_v = topic(sim_o, "/sim/verdict")[0]
+        sim_tilt = sim_v["max_tilt_rad"] * 57.29577951308232
+        check(not lock["fell"] and not sim_v["fell"] and abs(lock["max_tilt_deg"] - sim_tilt) <= 2.0,
+              f"the open-loop dynamic walk's bytes lock-step into the MuJoCo board: {'fell at %.2f s' % lock['fell_at_s'] if lock['fell'] else 'stood'}, "
+              f"largest tilt {lock['max_tilt_deg']:.1f}°; kokone-sim {'fell' if sim_v['fell'] else 'stood'}, {sim_tilt:.1f}°")
         mj_f, fall = in_mujoco(a.kokone, d, "fall", stance, ["--initial-pitch-deg", "20"], 12.0, command="run")
         sim_f = in_kokone_sim(a.kokone, d, "fall-sim", stance + ["--sim-pitch-deg", "20"], command="run")
         mj_r, sim_r = readings(mj_f), readings(sim_f)

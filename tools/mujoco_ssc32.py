@@ -17,6 +17,7 @@ It runs in real time (1 ms steps paced to the wall clock). Conditions, told to n
 
 Usage:
   mujoco_ssc32.py --pty-file PATH [--duration-s S] [conditions]   # prints the pty path into PATH
+  mujoco_ssc32.py --replay RECORDING [--duration-s S] [conditions] # lock-step, the recording's bytes
 Times (--duration-s, the push's T) count from the first byte received. When the duration is
 over (or on SIGTERM) it prints its verdict as JSON on stdout: whether the
 robot fell (hip tilt beyond 45° or the torso or a shin on the floor) and when, the largest tilt,
@@ -165,10 +166,12 @@ def kokone_json(kokone, *args):
     return subprocess.run([kokone, *args], capture_output=True, check=True, text=True).stdout
 
 
-def main():
+def arguments(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--kokone", default=os.environ.get("KOKONE", "kokone"))
-    ap.add_argument("--pty-file", required=True)
+    mode = ap.add_mutually_exclusive_group(required=True)
+    mode.add_argument("--pty-file", help="serve a pty (real time) and write its path here")
+    mode.add_argument("--replay", metavar="RECORDING", help="lock-step: feed a recording's /ssc32/tx bytes at their times (no pty, no clock)")
     ap.add_argument("--duration-s", type=float, default=60.0)
     ap.add_argument("--slope-deg", default="0")
     ap.add_argument("--push")
@@ -177,81 +180,144 @@ def main():
     ap.add_argument("--friction", type=float, default=0.8)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--initial-pitch-deg", type=float, default=0.0, help="start leaning forward about the soles' front edge")
-    a = ap.parse_args()
+    return ap.parse_args(argv)
 
-    description = json.loads(kokone_json(a.kokone, "robot"))
-    calibration = json.loads(kokone_json(a.kokone, "calibration"))
-    urdf = kokone_json(a.kokone, "urdf")
-    s = description["servo_model"]
-    servo = {
-        "stall_torque_n_m": s["stall_torque_n_m"],
-        "full_torque_error_rad": math.radians(a.servo_full_torque_error_deg) if a.servo_full_torque_error_deg else s["full_torque_error_rad"],
-        "no_load_speed_rad_s": s["speed_rad_per_s"],
-        "deadband_rad": s.get("deadband_rad", 0.0),
-        "damping_n_m_s_per_rad": s.get("damping_n_m_s_per_rad", 0.0),
-        "rotor_inertia_kg_m2": s.get("rotor_inertia_kg_m2", 0.0),
-    }
-    names = [j["name"] for side in ("right", "left") for j in description["legs"][side]["joints"]]
-    names += [j["name"] for j in description["other_joints"] if j.get("link")]
-    options = {"friction": a.friction, "mass_scale": a.mass_scale, "servo": servo}
-    # The IMU's sensor elements: MuJoCo's accelerometer (specific force) and gyro at its place.
-    sensors = description.get("sensors", [])
-    pos = sensors[0]["position_m"] if sensors else [0, 0, 0]
 
-    def imu(spec):
-        site = spec.body("hip").add_site(name="imu", pos=pos)
-        for name, kind in (("imu_acc", mujoco.mjtSensor.mjSENS_ACCELEROMETER), ("imu_gyro", mujoco.mjtSensor.mjSENS_GYRO)):
-            spec.add_sensor(name=name, type=kind, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=site.name)
+class Robot:
+    """The MuJoCo Kokone, its servos driven by a Board's pulses, its sensors on the Board's pins."""
 
-    model = build(urdf, description, options, names, imu)
-    data = mujoco.MjData(model)
-    pitch, roll = (numbers(a.slope_deg, 1, 2) + [0.0])[:2]
-    up = rotate_y(math.radians(pitch)) @ rotate_x(-math.radians(roll)) @ np.array([0.0, 0.0, 1.0])
-    model.opt.gravity[:] = -9.81 * up
-    neutral = {j["name"]: j["neutral_rad"] for side in ("right", "left") for j in description["legs"][side]["joints"]}
-    neutral.update({j["name"]: j["neutral_rad"] for j in description["other_joints"]})
-    place(model, data, [neutral[n] for n in names], names, math.radians(a.initial_pitch_deg), description["foot"])
-    push = numbers(a.push, 4, 4) if a.push else None
+    def __init__(self, a):
+        description = json.loads(kokone_json(a.kokone, "robot"))
+        calibration = json.loads(kokone_json(a.kokone, "calibration"))
+        urdf = kokone_json(a.kokone, "urdf")
+        s = description["servo_model"]
+        self.servo = servo = {
+            "stall_torque_n_m": s["stall_torque_n_m"],
+            "full_torque_error_rad": math.radians(a.servo_full_torque_error_deg) if a.servo_full_torque_error_deg else s["full_torque_error_rad"],
+            "no_load_speed_rad_s": s["speed_rad_per_s"],
+            "deadband_rad": s.get("deadband_rad", 0.0),
+            "damping_n_m_s_per_rad": s.get("damping_n_m_s_per_rad", 0.0),
+            "rotor_inertia_kg_m2": s.get("rotor_inertia_kg_m2", 0.0),
+        }
+        names = [j["name"] for side in ("right", "left") for j in description["legs"][side]["joints"]]
+        names += [j["name"] for j in description["other_joints"] if j.get("link")]
+        options = {"friction": a.friction, "mass_scale": a.mass_scale, "servo": servo}
+        # The IMU's sensor elements: MuJoCo's accelerometer (specific force) and gyro at its place.
+        self.sensors = sensors = description.get("sensors", [])
+        pos = sensors[0]["position_m"] if sensors else [0, 0, 0]
 
-    servos = {c["channel"]: c for c in calibration["servos"] if c["joint"] in names}
-    index = {n: k for k, n in enumerate(names)}
-    qadr = [model.jnt_qposadr[model.joint(n).id] for n in names]
-    vadr = [model.jnt_dofadr[model.joint(n).id] for n in names]
-    hip = model.body("hip").id
-    acc_adr = model.sensor_adr[model.sensor("imu_acc").id]
-    gyro_adr = model.sensor_adr[model.sensor("imu_gyro").id]
-    kp = servo["stall_torque_n_m"] / servo["full_torque_error_rad"]
-    commanded = np.array([neutral[n] for n in names])
-    board = Board(8 if calibration.get("board") == "ssc32u" else 4)
-    rng = np.random.default_rng(a.seed)
-    out_v = {}
-    dt = model.opt.timestep
+        def imu(spec):
+            site = spec.body("hip").add_site(name="imu", pos=pos)
+            for name, kind in (("imu_acc", mujoco.mjtSensor.mjSENS_ACCELEROMETER), ("imu_gyro", mujoco.mjtSensor.mjSENS_GYRO)):
+                spec.add_sensor(name=name, type=kind, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=site.name)
 
-    def counts():
-        c = [255] * 8
-        for k in range(8):
-            v = board.pin_v[k]
-            c[k] = int(min(255, max(0, math.floor(v / VOLTS_PER_COUNT))))
-        return c
+        self.model = model = build(urdf, description, options, names, imu)
+        self.data = data = mujoco.MjData(model)
+        pitch, roll = (numbers(a.slope_deg, 1, 2) + [0.0])[:2]
+        up = rotate_y(math.radians(pitch)) @ rotate_x(-math.radians(roll)) @ np.array([0.0, 0.0, 1.0])
+        model.opt.gravity[:] = -9.81 * up
+        neutral = {j["name"]: j["neutral_rad"] for side in ("right", "left") for j in description["legs"][side]["joints"]}
+        neutral.update({j["name"]: j["neutral_rad"] for j in description["other_joints"]})
+        place(model, data, [neutral[n] for n in names], names, math.radians(a.initial_pitch_deg), description["foot"])
+        self.push = numbers(a.push, 4, 4) if a.push else None
+        self.servos = {c["channel"]: c for c in calibration["servos"] if c["joint"] in names}
+        self.index = {n: k for k, n in enumerate(names)}
+        self.qadr = [model.jnt_qposadr[model.joint(n).id] for n in names]
+        self.vadr = [model.jnt_dofadr[model.joint(n).id] for n in names]
+        self.hip = model.body("hip").id
+        self.acc_adr = model.sensor_adr[model.sensor("imu_acc").id]
+        self.gyro_adr = model.sensor_adr[model.sensor("imu_gyro").id]
+        self.kp = servo["stall_torque_n_m"] / servo["full_torque_error_rad"]
+        self.commanded = np.array([neutral[n] for n in names])
+        self.board = Board(8 if calibration.get("board") == "ssc32u" else 4)
+        self.rng = np.random.default_rng(a.seed)
+        self.out_v = {}
+        self.dt = model.opt.timestep
+        self.floor = [g for g in range(model.ngeom) if model.geom_contype[g] == FLOOR][0]
+        self.body_geoms = {g for g in range(model.ngeom) if model.geom_contype[g] in (SHIN, TORSO)}
+        self.max_tilt, self.fell_at, self.n = 0.0, None, 0
+        # The hip every 0.1 s of the walk: time, x, y (m), heading (rad).
+        self.path = []
 
+    @property
+    def t(self):
+        return self.n * self.dt
+
+    def counts(self):
+        return [int(min(255, max(0, math.floor(v / VOLTS_PER_COUNT)))) for v in self.board.pin_v]
+
+    def receive(self, data_in):
+        return self.board.receive(data_in, self.t, self.counts)
+
+    def step(self, since_s):
+        """One physics step; `since_s` is the time from the first byte (the push's clock)."""
+        model, data, board, servo, t = self.model, self.data, self.board, self.servo, self.t
+        for ch, c in self.servos.items():
+            p = board.pulse(ch, t)
+            if p is not None:
+                self.commanded[self.index[c["joint"]]] = (p - c["zero_pulse_width_us"]) / (c["direction"] * c["us_per_rad"])
+        q, w = data.qpos[self.qadr], data.qvel[self.vadr]
+        e = self.commanded - q
+        wanted = np.where(np.abs(e) > servo["deadband_rad"], self.kp * e, 0.0) - servo["damping_n_m_s_per_rad"] * w
+        avail = np.where(e * w > 0, servo["stall_torque_n_m"] * np.clip(1 - np.abs(w) / servo["no_load_speed_rad_s"], 0.05, 1.0), servo["stall_torque_n_m"])
+        data.ctrl[:] = np.clip(wanted, -avail, avail)
+        data.xfrc_applied[self.hip, :] = 0.0
+        push = self.push
+        if push and push[0] <= since_s < push[0] + push[3]:
+            data.xfrc_applied[self.hip, 0:2] = push[1:3]
+        mujoco.mj_step(model, data)
+        self.n += 1
+        dt = self.dt
+        # The sensors: MuJoCo's values through each axis's transfer function onto its pin.
+        acc = data.sensordata[self.acc_adr:self.acc_adr + 3]
+        gyro = data.sensordata[self.gyro_adr:self.gyro_adr + 3]
+        for sd in self.sensors:
+            k = "ABCDEFGH".index(sd["input"])
+            value = float(np.dot(acc if sd["kind"] == "specific_force" else gyro, sd["axis"]))
+            v = sd["zero_v"] + sd["volts_per_unit"] * max(-sd["range"], min(sd["range"], value))
+            v += sd["noise_density"] * math.sqrt(0.5 / dt) * sd["volts_per_unit"] * self.rng.standard_normal()
+            alpha = 1 - math.exp(-2 * math.pi * sd["bandwidth_hz"] * dt)
+            self.out_v[k] = v if k not in self.out_v else self.out_v[k] + alpha * (v - self.out_v[k])
+            board.pin_v[k] += (1 - math.exp(-dt / BOARD_TAU_S)) * (min(5.0, max(0.0, self.out_v[k])) - board.pin_v[k])
+        n = self.n
+        if n % 10 == 0:
+            if n % 20 == 0:
+                qw, qx, qy, qz = data.qpos[3:7]
+                yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+                self.path.append([round(since_s, 4), float(data.qpos[0]), float(data.qpos[1]), yaw])
+            x, y = data.qpos[4], data.qpos[5]
+            tilt = math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y))))
+            self.max_tilt = max(self.max_tilt, tilt)
+            touching = any({c.geom1, c.geom2} & self.body_geoms and self.floor in (c.geom1, c.geom2) for c in data.contact[: data.ncon])
+            if self.fell_at is None and (tilt > FALL_TILT_RAD or touching):
+                self.fell_at = since_s
+
+    def verdict(self):
+        return {
+            "fell": self.fell_at is not None,
+            "fell_at_s": self.fell_at,
+            "max_tilt_deg": math.degrees(self.max_tilt),
+            "simulated_s": self.t,
+            "bytes_received": self.board.received,
+            "analog_reads": self.board.queries,
+            "hip_path": self.path,
+        }
+
+
+def serve(a, robot):
+    """Real time on a pty: the session's bytes as they arrive, answers at once."""
     master, slave = os.openpty()
     tty.setraw(slave)
     attrs = termios.tcgetattr(slave)
     termios.tcsetattr(slave, termios.TCSANOW, attrs)
-    path = os.ttyname(slave)
     with open(a.pty_file, "w") as f:
-        f.write(path + "\n")
+        f.write(os.ttyname(slave) + "\n")
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
-    floor = [g for g in range(model.ngeom) if model.geom_contype[g] == FLOOR][0]
-    body_geoms = {g for g in range(model.ngeom) if model.geom_contype[g] in (SHIN, TORSO)}
-    max_tilt, fell_at, n = 0.0, None, 0
-    # The hip every 0.1 s of the walk: time, x, y (m), heading (rad).
-    path = []
     first_byte_s = None
     created = started = time.perf_counter()
     while not stop:
-        t = n * dt
+        t = robot.t
         if first_byte_s is not None and t > first_byte_s + a.duration_s:
             break
         if first_byte_s is None and time.perf_counter() - created > 120.0:
@@ -268,7 +334,7 @@ def main():
                 data_in = b""
             if data_in and first_byte_s is None:
                 first_byte_s = t
-            answer = board.receive(data_in, t, counts)
+            answer = robot.receive(data_in)
             if answer:
                 os.write(master, answer)
         if first_byte_s is None:
@@ -278,51 +344,34 @@ def main():
             continue
         if time.perf_counter() - started < t:
             continue
-        for ch, c in servos.items():
-            p = board.pulse(ch, t)
-            if p is not None:
-                commanded[index[c["joint"]]] = (p - c["zero_pulse_width_us"]) / (c["direction"] * c["us_per_rad"])
-        q, w = data.qpos[qadr], data.qvel[vadr]
-        e = commanded - q
-        wanted = np.where(np.abs(e) > servo["deadband_rad"], kp * e, 0.0) - servo["damping_n_m_s_per_rad"] * w
-        avail = np.where(e * w > 0, servo["stall_torque_n_m"] * np.clip(1 - np.abs(w) / servo["no_load_speed_rad_s"], 0.05, 1.0), servo["stall_torque_n_m"])
-        data.ctrl[:] = np.clip(wanted, -avail, avail)
-        data.xfrc_applied[hip, :] = 0.0
-        if push and first_byte_s is not None and push[0] <= t - first_byte_s < push[0] + push[3]:
-            data.xfrc_applied[hip, 0:2] = push[1:3]
-        mujoco.mj_step(model, data)
-        n += 1
-        # The sensors: MuJoCo's values through each axis's transfer function onto its pin.
-        acc = data.sensordata[acc_adr:acc_adr + 3]
-        gyro = data.sensordata[gyro_adr:gyro_adr + 3]
-        for sd in sensors:
-            k = "ABCDEFGH".index(sd["input"])
-            value = float(np.dot(acc if sd["kind"] == "specific_force" else gyro, sd["axis"]))
-            v = sd["zero_v"] + sd["volts_per_unit"] * max(-sd["range"], min(sd["range"], value))
-            v += sd["noise_density"] * math.sqrt(0.5 / dt) * sd["volts_per_unit"] * rng.standard_normal()
-            alpha = 1 - math.exp(-2 * math.pi * sd["bandwidth_hz"] * dt)
-            out_v[k] = v if k not in out_v else out_v[k] + alpha * (v - out_v[k])
-            board.pin_v[k] += (1 - math.exp(-dt / BOARD_TAU_S)) * (min(5.0, max(0.0, out_v[k])) - board.pin_v[k])
-        if n % 10 == 0:
-            if n % 20 == 0:
-                qw, qx, qy, qz = data.qpos[3:7]
-                yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-                path.append([round(t - (first_byte_s or 0.0), 4), float(data.qpos[0]), float(data.qpos[1]), yaw])
-            x, y = data.qpos[4], data.qpos[5]
-            tilt = math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y))))
-            max_tilt = max(max_tilt, tilt)
-            touching = any({c.geom1, c.geom2} & body_geoms and floor in (c.geom1, c.geom2) for c in data.contact[: data.ncon])
-            if fell_at is None and (tilt > FALL_TILT_RAD or touching):
-                fell_at = t - (first_byte_s or 0.0)
-    print(json.dumps({
-        "fell": fell_at is not None,
-        "fell_at_s": fell_at,
-        "max_tilt_deg": math.degrees(max_tilt),
-        "simulated_s": n * dt,
-        "bytes_received": board.received,
-        "analog_reads": board.queries,
-        "hip_path": path,
-    }))
+        robot.step(t - first_byte_s)
+
+
+def replay(a, robot):
+    """Lock-step: a recording's /ssc32/tx bytes at their log times (from the first byte), the
+    physics stepped in between; answers are dropped (the recording's session did not hear them)."""
+    from mcap.reader import make_reader
+
+    sent = []
+    with open(a.replay, "rb") as f:
+        for _, _, m in make_reader(f).iter_messages(topics=["/ssc32/tx"]):
+            sent.append((m.log_time / 1e9, bytes(json.loads(m.data)["bytes"])))
+    if not sent:
+        raise SystemExit(f"{a.replay}: no /ssc32/tx bytes to replay")
+    first = sent[0][0]
+    for when, data_in in sent:
+        while robot.t < when - first - 1e-12:
+            robot.step(robot.t)
+        robot.receive(data_in)
+    while robot.t < a.duration_s:
+        robot.step(robot.t)
+
+
+def main():
+    a = arguments()
+    robot = Robot(a)
+    (serve if a.pty_file else replay)(a, robot)
+    print(json.dumps(robot.verdict()))
 
 
 def rotate_x(a):

@@ -3,12 +3,15 @@
 conditions told to neither the planner nor the balance stage (issue 24).
 
     python3 tools/robustness.py [--kokone PATH] [--jobs N] [--params FILE] [--only NAME,...]
-                                [--walks static,zmp] [--markdown]
+                                [--walks static,zmp] [--loops open,closed] [--markdown]
+                                [--engine mujoco [--open-real-time]]
 
 Each case is one `kokone walk ... --sim [flags]` run; its verdict is read back from the
 recording's /sim/verdict with the Python `mcap` reader. Pushes land in single support: the
 time is taken from the open-loop plan's /plan/targets (the first single-support pose after
-2 s), 0.1 s long.
+2 s), 0.1 s long. In MuJoCo (`--engine mujoco`, tools/mujoco_ssc32.py) a closed loop runs in
+real time over a pty, one case at a time; an open loop lock-step by default (its bytes, recorded
+on the built-in emulator, replayed at their times: deterministic, whatever else the machine runs).
 """
 import argparse, concurrent.futures as cf, json, os, subprocess, sys, tempfile
 
@@ -122,6 +125,32 @@ def run_mujoco(kokone, walk, args):
         }
 
 
+def run_mujoco_lockstep(kokone, walk, args):
+    """An open-loop case in MuJoCo, lock-step: the session on the built-in SSC-32 emulator
+    (virtual clock; an open loop's bytes do not depend on what answers them), its /ssc32/tx
+    bytes fed at their times to tools/mujoco_ssc32.py's board (`--replay`), no wall clock."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    walk_args, board_args, k = [], [], 0
+    while k < len(args):
+        if args[k] in MUJOCO_FLAGS:
+            board_args.append(f"{MUJOCO_FLAGS[args[k]]}={args[k + 1]}")
+            k += 2
+        elif args[k].startswith("--sim-"):
+            return {"error": f"{args[k]} is not in the MuJoCo board"}
+        else:
+            walk_args.append(args[k])
+            k += 1
+    with tempfile.TemporaryDirectory() as d:
+        out = os.path.join(d, "run.mcap")
+        p = subprocess.run([kokone, "walk", *walk_args, "--out", out], capture_output=True, text=True)
+        if p.returncode != 0:
+            return {"error": (p.stderr.strip().splitlines() or ["?"])[-1]}
+        board = subprocess.run([sys.executable, os.path.join(here, "mujoco_ssc32.py"), "--kokone", kokone, "--replay", out,
+                                "--duration-s", str(MUJOCO_DURATION_S[walk]), *board_args], capture_output=True, text=True, check=True)
+        verdict = json.loads(board.stdout)
+        return {"fell": verdict["fell"], "fell_at_s": verdict["fell_at_s"], "max_tilt_deg": verdict["max_tilt_deg"], "fault": None}
+
+
 def push_time(kokone, walk):
     """The first single-support pose after 2 s of the open-loop plan (no port: plan only)."""
     with tempfile.TemporaryDirectory() as d:
@@ -143,7 +172,9 @@ def main():
     ap.add_argument("--loops", default="open,closed")
     ap.add_argument("--markdown", action="store_true")
     ap.add_argument("--engine", choices=["kokone-sim", "mujoco"], default="kokone-sim",
-                    help="mujoco: each case on tools/mujoco_ssc32.py in real time, one at a time")
+                    help="mujoco: each case on tools/mujoco_ssc32.py; closed loop in real time, one at a time")
+    ap.add_argument("--open-real-time", action="store_true",
+                    help="mujoco: the open loop in real time on the pty too (default: lock-step, the emulator's bytes replayed)")
     a = ap.parse_args()
     conditions = CONDITIONS
     if a.only:
@@ -165,13 +196,23 @@ def main():
                 cases.append((name, w, loop, WALKS[w] + f + extra))
     results = {}
     if a.engine == "mujoco":
-        a.jobs = 1
         cases = [c for c in cases if not any(f.startswith("--sim-") and f not in MUJOCO_FLAGS for f in c[3])]
-    runner = (lambda args, w: run_mujoco(a.kokone, w, args)) if a.engine == "mujoco" else (lambda args, w: run(a.kokone, args))
-    with cf.ThreadPoolExecutor(a.jobs) as ex:
-        futures = {ex.submit(runner, args, w): (n, w, l) for n, w, l, args in cases}
-        for fut in cf.as_completed(futures):
-            results[futures[fut]] = fut.result()
+
+    def runner(args, w, loop):
+        if a.engine != "mujoco":
+            return run(a.kokone, args)
+        if loop == "open" and not a.open_real_time:
+            return run_mujoco_lockstep(a.kokone, w, args)
+        return run_mujoco(a.kokone, w, args)
+
+    # Real-time cases one at a time (the board keeps the wall clock), the rest on every job.
+    real_time = [c for c in cases if a.engine == "mujoco" and (c[2] == "closed" or a.open_real_time)]
+    others = [c for c in cases if c not in real_time]
+    for group, jobs in ((others, a.jobs), (real_time, 1)):
+        with cf.ThreadPoolExecutor(jobs) as ex:
+            futures = {ex.submit(runner, args, w, l): (n, w, l) for n, w, l, args in group}
+            for fut in cf.as_completed(futures):
+                results[futures[fut]] = fut.result()
 
     def cell(r):
         if r is None:
