@@ -13,7 +13,8 @@ physics, the board and the sensors are this file's and MuJoCo's.
 
 It runs in real time (1 ms steps paced to the wall clock). Conditions, told to nobody else:
 --slope-deg PITCH[,ROLL], --push T,FX,FY,DURATION (newtons on the hip, world frame),
---servo-full-torque-error-deg, --mass-scale, --friction, --initial-pitch-deg.
+--servo-full-torque-error-deg, --mass-scale, --friction, --initial-pitch-deg, --joint-offsets-rad
+JSON (kokone-sim's drawn offsets, from its /sim/verdict), --sensor-delay-s.
 
 Usage:
   mujoco_ssc32.py --pty-file PATH [--duration-s S] [conditions]   # prints the pty path into PATH
@@ -180,6 +181,9 @@ def arguments(argv=None):
     ap.add_argument("--friction", type=float, default=0.8)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--initial-pitch-deg", type=float, default=0.0, help="start leaning forward about the soles' front edge")
+    ap.add_argument("--joint-offsets-rad", default="{}",
+                    help="JSON {joint: rad}: each servo turns to its pulse's angle plus this (kokone-sim's /sim/verdict joint_offsets_rad)")
+    ap.add_argument("--sensor-delay-s", type=float, default=0.0, help="the sensors' signals reach the pins this late")
     return ap.parse_args(argv)
 
 
@@ -229,6 +233,14 @@ class Robot:
         self.gyro_adr = model.sensor_adr[model.sensor("imu_gyro").id]
         self.kp = servo["stall_torque_n_m"] / servo["full_torque_error_rad"]
         self.commanded = np.array([neutral[n] for n in names])
+        offsets = json.loads(a.joint_offsets_rad)
+        unknown = sorted(set(offsets) - set(names))
+        if unknown:
+            raise SystemExit(f"--joint-offsets-rad: no joint {', '.join(unknown)} in the robot")
+        self.offsets = np.array([float(offsets.get(n, 0.0)) for n in names])
+        # The sensors' signals after their bandwidth, `delay_steps` steps late (a full line at start).
+        self.delay_steps = int(round(a.sensor_delay_s / model.opt.timestep))
+        self.delayed = []
         self.board = Board(8 if calibration.get("board") == "ssc32u" else 4)
         self.rng = np.random.default_rng(a.seed)
         self.out_v = {}
@@ -255,7 +267,8 @@ class Robot:
         for ch, c in self.servos.items():
             p = board.pulse(ch, t)
             if p is not None:
-                self.commanded[self.index[c["joint"]]] = (p - c["zero_pulse_width_us"]) / (c["direction"] * c["us_per_rad"])
+                j = self.index[c["joint"]]
+                self.commanded[j] = (p - c["zero_pulse_width_us"]) / (c["direction"] * c["us_per_rad"]) + self.offsets[j]
         q, w = data.qpos[self.qadr], data.qvel[self.vadr]
         e = self.commanded - q
         wanted = np.where(np.abs(e) > servo["deadband_rad"], self.kp * e, 0.0) - servo["damping_n_m_s_per_rad"] * w
@@ -278,7 +291,15 @@ class Robot:
             v += sd["noise_density"] * math.sqrt(0.5 / dt) * sd["volts_per_unit"] * self.rng.standard_normal()
             alpha = 1 - math.exp(-2 * math.pi * sd["bandwidth_hz"] * dt)
             self.out_v[k] = v if k not in self.out_v else self.out_v[k] + alpha * (v - self.out_v[k])
-            board.pin_v[k] += (1 - math.exp(-dt / BOARD_TAU_S)) * (min(5.0, max(0.0, self.out_v[k])) - board.pin_v[k])
+        if not self.delayed:
+            # Powered long before the session: the line starts full of what the sensors read
+            # at rest where the robot was placed (gravity in the IMU's frame, no rotation) —
+            # not of the first step's, taken while the contacts first load.
+            self.delayed = [self.at_rest()] * self.delay_steps
+        self.delayed.append(dict(self.out_v))
+        late = self.delayed.pop(0)
+        for k, v in late.items():
+            board.pin_v[k] += (1 - math.exp(-dt / BOARD_TAU_S)) * (min(5.0, max(0.0, v)) - board.pin_v[k])
         n = self.n
         if n % 10 == 0:
             if n % 20 == 0:
@@ -291,6 +312,15 @@ class Robot:
             touching = any({c.geom1, c.geom2} & self.body_geoms and self.floor in (c.geom1, c.geom2) for c in data.contact[: data.ncon])
             if self.fell_at is None and (tilt > FALL_TILT_RAD or touching):
                 self.fell_at = since_s
+
+    def at_rest(self):
+        """Each pin's sensor signal (before the board) for the robot still as it stands now."""
+        acc = self.data.xmat[self.hip].reshape(3, 3).T @ -self.model.opt.gravity
+        out = {}
+        for sd in self.sensors:
+            value = float(np.dot(acc if sd["kind"] == "specific_force" else np.zeros(3), sd["axis"]))
+            out["ABCDEFGH".index(sd["input"])] = sd["zero_v"] + sd["volts_per_unit"] * max(-sd["range"], min(sd["range"], value))
+        return out
 
     def verdict(self):
         return {

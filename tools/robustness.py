@@ -9,7 +9,7 @@ conditions told to neither the planner nor the balance stage (issue 24).
 Each case is one `kokone walk ... --sim [flags]` run; its verdict is read back from the
 recording's /sim/verdict with the Python `mcap` reader. Pushes land in single support: the
 time is taken from the open-loop plan's /plan/targets (the first single-support pose after
-2 s), 0.1 s long. In MuJoCo (`--engine mujoco`, tools/mujoco_ssc32.py) a closed loop runs in
+2 s), 0.1 s long; sideways ones outward (towards the stance foot's side) or inward. In MuJoCo (`--engine mujoco`, tools/mujoco_ssc32.py) a closed loop runs in
 real time over a pty, one case at a time; an open loop lock-step by default (its bytes, recorded
 on the built-in emulator, replayed at their times: deterministic, whatever else the machine runs).
 """
@@ -29,8 +29,11 @@ CONDITIONS = [
     for d in (1, 2, 3)
     for w, v in (("up", "{d}"), ("down", "-{d}"), ("sideways", "0,{d}"))
 ] + [
-    (f"push {k} {i} N·s", ["--sim-push", f"PUSH,{fx * i * 10:g},{fy * i * 10:g},0.1"])
-    for k, fx, fy in (("sideways", 0, 1), ("forward", 1, 0))
+    # Sideways pushes outward (towards the stance foot's side: over its outer edge, where the
+    # swing foot cannot catch the robot) and inward (towards the swing foot's side); SIDE is
+    # +1 when the left foot stands, -1 when the right does.
+    (f"push {k} {i} N·s", ["--sim-push", f"PUSH,{fx * i * 10:g},{fy * i * 10:g}SIDE,0.1"])
+    for k, fx, fy in (("sideways outward", 0, 1), ("sideways inward", 0, -1), ("forward", 1, 0))
     for i in (0.05, 0.15, 0.3)
 ] + [
     ("joint offsets ±3° (seed 1)", ["--sim-joint-offsets-deg", "3", "--sim-seed", "1"]),
@@ -81,25 +84,44 @@ MUJOCO_FLAGS = {
     "--friction": "--friction",
     "--sim-slope-deg": "--slope-deg",
     "--sim-push": "--push",
+    "--sim-sensor-delay-s": "--sensor-delay-s",
 }
 # How long the board runs after the first byte: the walk, and 2 s more.
 MUJOCO_DURATION_S = {"static": 24.0, "zmp": 13.0}
 
 
-def run_mujoco(kokone, walk, args):
-    """The case on tools/mujoco_ssc32.py: MuJoCo behind an SSC-32 on a pty, real time."""
-    here = os.path.dirname(os.path.abspath(__file__))
+def board_arguments(kokone, args):
+    """A case's flags split into the session's and the MuJoCo board's (FLAG=VALUE: a negative
+    value, a slope down, is not taken for a flag). Joint offsets are kokone-sim's own draw for
+    the seed, read from its verdict, so that both engines walk the same robot."""
     walk_args, board_args, k = [], [], 0
     while k < len(args):
         if args[k] in MUJOCO_FLAGS:
-            # FLAG=VALUE: a negative value (a slope down) is not taken for a flag.
             board_args.append(f"{MUJOCO_FLAGS[args[k]]}={args[k + 1]}")
             k += 2
+        elif args[k] == "--sim-joint-offsets-deg":
+            seed = args[args.index("--sim-seed") + 1] if "--sim-seed" in args else "0"
+            with tempfile.TemporaryDirectory() as d:
+                out = os.path.join(d, "offsets.mcap")
+                subprocess.run([kokone, "walk", "--gait", "zmp", "--steps", "1", "--solver", "analytic", "--sim",
+                                "--sim-joint-offsets-deg", args[k + 1], "--sim-seed", seed, "--out", out], capture_output=True)
+                verdict = next(m for _, _, m in messages(out, ["/sim/verdict"]))
+            board_args.append("--joint-offsets-rad=" + json.dumps(verdict.get("joint_offsets_rad", {})))
+            k += 2
+        elif args[k] == "--sim-seed":
+            k += 2
         elif args[k].startswith("--sim-"):
-            return {"error": f"{args[k]} is not in the MuJoCo board"}
+            raise ValueError(f"{args[k]} is not in the MuJoCo board")
         else:
             walk_args.append(args[k])
             k += 1
+    return walk_args, board_args
+
+
+def run_mujoco(kokone, walk, args):
+    """The case on tools/mujoco_ssc32.py: MuJoCo behind an SSC-32 on a pty, real time."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    walk_args, board_args = board_arguments(kokone, args)
     with tempfile.TemporaryDirectory() as d:
         pty_file, out = os.path.join(d, "pty"), os.path.join(d, "run.mcap")
         board = subprocess.Popen([sys.executable, os.path.join(here, "mujoco_ssc32.py"), "--kokone", kokone,
@@ -130,16 +152,7 @@ def run_mujoco_lockstep(kokone, walk, args):
     (virtual clock; an open loop's bytes do not depend on what answers them), its /ssc32/tx
     bytes fed at their times to tools/mujoco_ssc32.py's board (`--replay`), no wall clock."""
     here = os.path.dirname(os.path.abspath(__file__))
-    walk_args, board_args, k = [], [], 0
-    while k < len(args):
-        if args[k] in MUJOCO_FLAGS:
-            board_args.append(f"{MUJOCO_FLAGS[args[k]]}={args[k + 1]}")
-            k += 2
-        elif args[k].startswith("--sim-"):
-            return {"error": f"{args[k]} is not in the MuJoCo board"}
-        else:
-            walk_args.append(args[k])
-            k += 1
+    walk_args, board_args = board_arguments(kokone, args)
     with tempfile.TemporaryDirectory() as d:
         out = os.path.join(d, "run.mcap")
         p = subprocess.run([kokone, "walk", *walk_args, "--out", out], capture_output=True, text=True)
@@ -152,14 +165,22 @@ def run_mujoco_lockstep(kokone, walk, args):
 
 
 def push_time(kokone, walk):
-    """The first single-support pose after 2 s of the open-loop plan (no port: plan only)."""
+    """The first single-support pose after 2 s of the open-loop plan (no port: plan only): its
+    time and +1 if the left foot stands, -1 if the right does."""
     with tempfile.TemporaryDirectory() as d:
         out = os.path.join(d, "plan.mcap")
         subprocess.run([kokone, "walk", *WALKS[walk], "--no-port", "--out", out], capture_output=True, check=True)
         for _, t, m in messages(out, ["/plan/targets"]):
             if t / 1e9 >= 2.0 and m["support"] in ("left", "right"):
-                return t / 1e9 + 0.02
+                return t / 1e9 + 0.02, 1 if m["support"] == "left" else -1
     raise SystemExit(f"no single-support pose after 2 s in the {walk} walk")
+
+
+def push_flag(flag, when, side):
+    """PUSH,FX,FYSIDE,DURATION with the time and the stance side put in."""
+    t, fx, fy, duration = flag.split(",")
+    fy = float(fy.replace("SIDE", "")) * side if "SIDE" in fy else float(fy)
+    return f"{when:.3f},{fx},{fy:g},{duration}"
 
 
 def main():
@@ -186,7 +207,7 @@ def main():
     cases = []
     for name, flags in conditions:
         for w in walks:
-            f = [x.replace("PUSH", f"{pushes[w]:.3f}") if "PUSH" in x else x for x in flags]
+            f = [push_flag(x, *pushes[w]) if x.startswith("PUSH") else x for x in flags]
             for loop in loops:
                 extra = []
                 if loop == "closed":
@@ -196,7 +217,8 @@ def main():
                 cases.append((name, w, loop, WALKS[w] + f + extra))
     results = {}
     if a.engine == "mujoco":
-        cases = [c for c in cases if not any(f.startswith("--sim-") and f not in MUJOCO_FLAGS for f in c[3])]
+        known = set(MUJOCO_FLAGS) | {"--sim-joint-offsets-deg", "--sim-seed"}
+        cases = [c for c in cases if not any(f.startswith("--sim-") and f not in known for f in c[3])]
 
     def runner(args, w, loop):
         if a.engine != "mujoco":

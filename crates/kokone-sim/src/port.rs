@@ -168,7 +168,20 @@ impl SimPort {
 
     /// The verdict so far (final after `take_records(true)`).
     pub fn verdict(&self) -> Verdict {
-        self.verdict.clone().unwrap_or_else(|| self.judge.verdict(self.sim.options(), self.planned_hip_travel_m))
+        self.verdict.clone().unwrap_or_else(|| self.judged())
+    }
+
+    /// The judge's verdict with the servos' zero errors.
+    fn judged(&self) -> Verdict {
+        let mut verdict = self.judge.verdict(self.sim.options(), self.planned_hip_travel_m);
+        let names = self.sim.joint_names();
+        verdict.joint_offsets_rad = self
+            .servos
+            .iter()
+            .filter(|s| s.offset_rad != 0.0)
+            .filter_map(|s| Some((names.get(s.joint)?.to_string(), s.offset_rad)))
+            .collect();
+        verdict
     }
 
     /// Steps the physics up to `t`, commanding the servos from the board and recording the state
@@ -323,7 +336,7 @@ impl Port for SimPort {
     fn take_records(&mut self, end: bool) -> Vec<PortRecord> {
         if end && self.verdict.is_none() {
             self.wait(Duration::from_secs_f64(self.sim.options().settle_s));
-            let verdict = self.judge.verdict(self.sim.options(), self.planned_hip_travel_m);
+            let verdict = self.judged();
             if let Ok(json) = serde_json::to_vec(&verdict) {
                 self.records.push(PortRecord { topic: "/sim/verdict", time: self.emulator.now(), json });
             }

@@ -77,6 +77,10 @@ pub struct Verdict {
     /// simulated time; the simulation stopped there, and nothing after it is a verdict.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub blew_up_at_s: Option<f64>,
+    /// Each servo's zero error as drawn ([`crate::SimOptions::joint_offset_max_rad`]), radians
+    /// by joint name; empty when there are none. Another engine can build the same robot from it.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub joint_offsets_rad: std::collections::BTreeMap<String, f64>,
     /// The simulator's options.
     pub options: crate::SimOptions,
 }
@@ -351,6 +355,7 @@ impl Judge {
             },
             soles_touched: self.soles_touched,
             blew_up_at_s: self.blew_up_at_s,
+            joint_offsets_rad: std::collections::BTreeMap::new(),
             options: *options,
         }
     }
