@@ -7,9 +7,9 @@
 kokone-sim: `kokone trial PARAMS.json --worlds N --seed S` (each world a whole session). MuJoCo:
 each of those worlds walked again by an unchanged `kokone walk --gait zmp --params PARAMS.json
 --port PTY` against tools/mujoco_ssc32.py (real time), with the world's servo stiffness, mass,
-friction, slope and push; the MuJoCo board has no joint zero offsets, trunk centre-of-mass
-offset or sensor delay, so its worlds lack those three (said in the table). Also the nominal
-world in both.
+friction, slope, push, sensor delay and joint zero offsets (kokone-sim's draw for the world's
+seed); the MuJoCo board has no trunk centre-of-mass offset, so its worlds lack that one (said in
+the table). Also the nominal world in both.
 """
 import argparse, json, math, os, subprocess, sys, tempfile
 
@@ -29,11 +29,12 @@ def trial(kokone, params, worlds, seed, ranges=None):
 
 
 def mujoco_flags(world_flags):
-    """The world's flags the MuJoCo board has (robustness.MUJOCO_FLAGS), as kokone walk flags."""
+    """The world's flags the MuJoCo board has (robustness.MUJOCO_FLAGS, and the joint offsets,
+    which it takes as kokone-sim draws them for the world's seed), as kokone walk flags."""
     f = world_flags.split(" ")
     out = []
     for k in range(0, len(f) - 1, 2):
-        if f[k] in robustness.MUJOCO_FLAGS:
+        if f[k] in robustness.MUJOCO_FLAGS or f[k] in ("--sim-joint-offsets-deg", "--sim-seed"):
             out += [f[k], f[k + 1]]
     return out
 
