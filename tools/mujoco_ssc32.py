@@ -26,6 +26,7 @@ the bytes received, the queries answered.
 """
 
 import argparse
+import collections
 import json
 import math
 import os
@@ -156,6 +157,13 @@ class Board:
         return bytes(out)
 
 
+def signal_v(sd, acc, gyro):
+    """A sensor's output, volts, before noise and bandwidth: its axis of the specific force or
+    the angular velocity, clipped to its range, through its zero and sensitivity."""
+    value = float(np.dot(acc if sd["kind"] == "specific_force" else gyro, sd["axis"]))
+    return sd["zero_v"] + sd["volts_per_unit"] * max(-sd["range"], min(sd["range"], value))
+
+
 def numbers(text, n_min, n_max):
     v = [float(x) for x in text.split(",")]
     if not n_min <= len(v) <= n_max:
@@ -233,14 +241,23 @@ class Robot:
         self.gyro_adr = model.sensor_adr[model.sensor("imu_gyro").id]
         self.kp = servo["stall_torque_n_m"] / servo["full_torque_error_rad"]
         self.commanded = np.array([neutral[n] for n in names])
-        offsets = json.loads(a.joint_offsets_rad)
+        try:
+            offsets = json.loads(a.joint_offsets_rad)
+            if not isinstance(offsets, dict):
+                raise ValueError("not an object")
+            offsets = {n: float(v) for n, v in offsets.items()}
+        except (ValueError, TypeError) as e:
+            raise SystemExit(f"--joint-offsets-rad: {e}; give a JSON object {{joint: radians}}")
         unknown = sorted(set(offsets) - set(names))
-        if unknown:
-            raise SystemExit(f"--joint-offsets-rad: no joint {', '.join(unknown)} in the robot")
-        self.offsets = np.array([float(offsets.get(n, 0.0)) for n in names])
+        if unknown or not all(math.isfinite(v) for v in offsets.values()):
+            raise SystemExit(f"--joint-offsets-rad: no joint {', '.join(unknown)} in the robot" if unknown
+                             else "--joint-offsets-rad: every offset must be a finite number of radians")
+        self.offsets = np.array([offsets.get(n, 0.0) for n in names])
+        if not (math.isfinite(a.sensor_delay_s) and 0.0 <= a.sensor_delay_s <= 0.5):
+            raise SystemExit(f"--sensor-delay-s {a.sensor_delay_s}: give 0 to 0.5 s")
         # The sensors' signals after their bandwidth, `delay_steps` steps late (a full line at start).
         self.delay_steps = int(round(a.sensor_delay_s / model.opt.timestep))
-        self.delayed = []
+        self.delayed = None
         self.board = Board(8 if calibration.get("board") == "ssc32u" else 4)
         self.rng = np.random.default_rng(a.seed)
         self.out_v = {}
@@ -286,18 +303,17 @@ class Robot:
         gyro = data.sensordata[self.gyro_adr:self.gyro_adr + 3]
         for sd in self.sensors:
             k = "ABCDEFGH".index(sd["input"])
-            value = float(np.dot(acc if sd["kind"] == "specific_force" else gyro, sd["axis"]))
-            v = sd["zero_v"] + sd["volts_per_unit"] * max(-sd["range"], min(sd["range"], value))
+            v = signal_v(sd, acc, gyro)
             v += sd["noise_density"] * math.sqrt(0.5 / dt) * sd["volts_per_unit"] * self.rng.standard_normal()
             alpha = 1 - math.exp(-2 * math.pi * sd["bandwidth_hz"] * dt)
             self.out_v[k] = v if k not in self.out_v else self.out_v[k] + alpha * (v - self.out_v[k])
-        if not self.delayed:
+        if self.delayed is None:
             # Powered long before the session: the line starts full of what the sensors read
             # at rest where the robot was placed (gravity in the IMU's frame, no rotation) —
             # not of the first step's, taken while the contacts first load.
-            self.delayed = [self.at_rest()] * self.delay_steps
+            self.delayed = collections.deque([self.at_rest()] * self.delay_steps)
         self.delayed.append(dict(self.out_v))
-        late = self.delayed.pop(0)
+        late = self.delayed.popleft()
         for k, v in late.items():
             board.pin_v[k] += (1 - math.exp(-dt / BOARD_TAU_S)) * (min(5.0, max(0.0, v)) - board.pin_v[k])
         n = self.n
@@ -316,11 +332,7 @@ class Robot:
     def at_rest(self):
         """Each pin's sensor signal (before the board) for the robot still as it stands now."""
         acc = self.data.xmat[self.hip].reshape(3, 3).T @ -self.model.opt.gravity
-        out = {}
-        for sd in self.sensors:
-            value = float(np.dot(acc if sd["kind"] == "specific_force" else np.zeros(3), sd["axis"]))
-            out["ABCDEFGH".index(sd["input"])] = sd["zero_v"] + sd["volts_per_unit"] * max(-sd["range"], min(sd["range"], value))
-        return out
+        return {"ABCDEFGH".index(sd["input"]): signal_v(sd, acc, np.zeros(3)) for sd in self.sensors}
 
     def verdict(self):
         return {
@@ -383,9 +395,12 @@ def replay(a, robot):
     from mcap.reader import make_reader
 
     sent = []
-    with open(a.replay, "rb") as f:
-        for _, _, m in make_reader(f).iter_messages(topics=["/ssc32/tx"]):
-            sent.append((m.log_time / 1e9, bytes(json.loads(m.data)["bytes"])))
+    try:
+        with open(a.replay, "rb") as f:
+            for _, _, m in make_reader(f).iter_messages(topics=["/ssc32/tx"]):
+                sent.append((m.log_time / 1e9, bytes(json.loads(m.data)["bytes"])))
+    except Exception as e:  # noqa: BLE001 - any reader error is the file's: one line, exit 1
+        raise SystemExit(f"{a.replay}: cannot read its /ssc32/tx ({type(e).__name__}: {e}); give a Kokone recording")
     if not sent:
         raise SystemExit(f"{a.replay}: no /ssc32/tx bytes to replay")
     first = sent[0][0]

@@ -9,9 +9,11 @@ conditions told to neither the planner nor the balance stage (issue 24).
 Each case is one `kokone walk ... --sim [flags]` run; its verdict is read back from the
 recording's /sim/verdict with the Python `mcap` reader. Pushes land in single support: the
 time is taken from the open-loop plan's /plan/targets (the first single-support pose after
-2 s), 0.1 s long; sideways ones outward (towards the stance foot's side) or inward. In MuJoCo (`--engine mujoco`, tools/mujoco_ssc32.py) a closed loop runs in
-real time over a pty, one case at a time; an open loop lock-step by default (its bytes, recorded
-on the built-in emulator, replayed at their times: deterministic, whatever else the machine runs).
+2 s), 0.1 s long; sideways ones outward (towards the stance foot's side) or inward. In MuJoCo
+(`--engine mujoco`, tools/mujoco_ssc32.py) a closed loop runs in real time over a pty, one case
+at a time; an open loop lock-step by default (its bytes, recorded on the built-in emulator,
+replayed at their times: deterministic, whatever else the machine runs). Joint offsets there are
+kokone-sim's draw for the seed, so both engines walk the same robot.
 """
 import argparse, concurrent.futures as cf, json, os, subprocess, sys, tempfile
 
@@ -86,6 +88,9 @@ MUJOCO_FLAGS = {
     "--sim-push": "--push",
     "--sim-sensor-delay-s": "--sensor-delay-s",
 }
+# Every flag a case may carry into MuJoCo: the board's, and the joint offsets with their seed
+# (kokone-sim's draw, see board_arguments).
+MUJOCO_TAKES = set(MUJOCO_FLAGS) | {"--sim-joint-offsets-deg", "--sim-seed"}
 # How long the board runs after the first byte: the walk, and 2 s more.
 MUJOCO_DURATION_S = {"static": 24.0, "zmp": 13.0}
 
@@ -105,7 +110,9 @@ def board_arguments(kokone, args):
                 out = os.path.join(d, "offsets.mcap")
                 subprocess.run([kokone, "walk", "--gait", "zmp", "--steps", "1", "--solver", "analytic", "--sim",
                                 "--sim-joint-offsets-deg", args[k + 1], "--sim-seed", seed, "--out", out], capture_output=True)
-                verdict = next(m for _, _, m in messages(out, ["/sim/verdict"]))
+                verdict = next((m for _, _, m in messages(out, ["/sim/verdict"])), None) if os.path.exists(out) else None
+            if verdict is None:
+                raise ValueError(f"kokone-sim drew no joint offsets for seed {seed}")
             board_args.append("--joint-offsets-rad=" + json.dumps(verdict.get("joint_offsets_rad", {})))
             k += 2
         elif args[k] == "--sim-seed":
@@ -159,7 +166,9 @@ def run_mujoco_lockstep(kokone, walk, args):
         if p.returncode != 0:
             return {"error": (p.stderr.strip().splitlines() or ["?"])[-1]}
         board = subprocess.run([sys.executable, os.path.join(here, "mujoco_ssc32.py"), "--kokone", kokone, "--replay", out,
-                                "--duration-s", str(MUJOCO_DURATION_S[walk]), *board_args], capture_output=True, text=True, check=True)
+                                "--duration-s", str(MUJOCO_DURATION_S[walk]), *board_args], capture_output=True, text=True)
+        if board.returncode != 0:
+            return {"error": (board.stderr.strip().splitlines() or ["the MuJoCo board failed"])[-1]}
         verdict = json.loads(board.stdout)
         return {"fell": verdict["fell"], "fell_at_s": verdict["fell_at_s"], "max_tilt_deg": verdict["max_tilt_deg"], "fault": None}
 
@@ -217,8 +226,7 @@ def main():
                 cases.append((name, w, loop, WALKS[w] + f + extra))
     results = {}
     if a.engine == "mujoco":
-        known = set(MUJOCO_FLAGS) | {"--sim-joint-offsets-deg", "--sim-seed"}
-        cases = [c for c in cases if not any(f.startswith("--sim-") and f not in known for f in c[3])]
+        cases = [c for c in cases if not any(f.startswith("--sim-") and f not in MUJOCO_TAKES for f in c[3])]
 
     def runner(args, w, loop):
         if a.engine != "mujoco":

@@ -29,12 +29,12 @@ def trial(kokone, params, worlds, seed, ranges=None):
 
 
 def mujoco_flags(world_flags):
-    """The world's flags the MuJoCo board has (robustness.MUJOCO_FLAGS, and the joint offsets,
-    which it takes as kokone-sim draws them for the world's seed), as kokone walk flags."""
+    """The world's flags the MuJoCo board takes (robustness.MUJOCO_TAKES: the joint offsets as
+    kokone-sim draws them for the world's seed), as kokone walk flags."""
     f = world_flags.split(" ")
     out = []
     for k in range(0, len(f) - 1, 2):
-        if f[k] in robustness.MUJOCO_FLAGS or f[k] in ("--sim-joint-offsets-deg", "--sim-seed"):
+        if f[k] in robustness.MUJOCO_TAKES:
             out += [f[k], f[k + 1]]
     return out
 
