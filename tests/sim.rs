@@ -113,7 +113,31 @@ fn bad_simulator_flags_are_refused_with_the_field_named() {
     refused(&["walk", "--sim", "--mass-scale", "-1"], "mass_scale");
     refused(&["walk", "--sim", "--servo-full-torque-error-deg", "0"], "full_torque_error_rad");
     refused(&["walk", "--friction", "0.5"], "--sim");
+    refused(&["walk", "--sim", "--sim-step-s", "0.01"], "dt_s = 0.01 is outside its physical range");
+    refused(&["walk", "--sim", "--sim-substeps", "0"], "substeps = 0 is outside its physical range");
     refused(&["replay", &golden("thesis-example-3.mcap"), "--sim", "--friction", "nan"], "friction");
+}
+
+#[test]
+fn a_finer_physics_step_is_taken_and_recorded_and_the_fall_starts_alike() {
+    // The robot started 20° forward falls over its soles' front edge at 5 ms and at 1 ms steps
+    // (two substeps); the verdict records the step, and the fall's start differs by little.
+    let dir = scratch("sim-step");
+    let mut fell = Vec::new();
+    for (step, substeps) in [("0.005", "1"), ("0.001", "2")] {
+        let out = dir.join(format!("fall-{step}.mcap"));
+        let (stance, out_s) = (targets("stance-10s.json"), out.to_str().unwrap());
+        let session = ["run", "--targets", &stance, "--solver", "analytic", "--sim", "--out", out_s];
+        let run = kokone(
+            &[&session[..], &["--sim-pitch-deg", "20", "--sim-step-s", step, "--sim-substeps", substeps]].concat(),
+        );
+        assert_eq!(run.status.code(), Some(4), "{}", String::from_utf8_lossy(&run.stderr));
+        let v = &messages(&out, "/sim/verdict")[0].1;
+        assert_eq!(v["options"]["dt_s"].as_f64(), Some(step.parse().unwrap()), "{v}");
+        assert_eq!(v["options"]["substeps"].as_u64(), Some(substeps.parse().unwrap()), "{v}");
+        fell.push(v["fell_at_s"].as_f64().unwrap());
+    }
+    assert!((fell[0] - fell[1]).abs() <= 0.03, "fell at {fell:?} s");
 }
 
 #[test]

@@ -16,12 +16,13 @@ Checks (exit 1 if any fails):
    took them, fed at their times to the MuJoCo board (`mujoco_ssc32.py --replay`), stand, with
    the largest tilt within 2° of kokone-sim's on the same walk — the board written from the
    manual moves the servos as kokone-ssc32's board model does.
-6. A fall, printed, not checked: the same stance started 20° forward about the soles' front
-   edge falls on its front in both engines; how far apart the two engines' counts are at the
-   same time after the first reading, and at best within ±20 ms of it, for as long as the
-   balance stage reads (up to 10 s; until a fault if it takes the impact for one, which it does
-   in some runs). The robot is already rotating at its first reading, 40 ms in, so no still state
-   of a fall is left to compare within 2 counts.
+6. A fall: the same stance started 20° forward about the soles' front edge, lock-step. Its
+   session in kokone-sim (the balance gains 0, so its bytes do not depend on what its sensors
+   read), at 1 ms physics steps, is fed at its times to the MuJoCo board (`--replay --replies`);
+   the board's answers to the same queries at the same physics times are compared with
+   kokone-sim's: the first reading (40 ms in, the robot already rotating) within 2 counts. The
+   rest of the fall until the tilt passes 45°, and the same at kokone-sim's default 5 ms step,
+   are printed, not checked.
 
 Usage: check_mujoco_loop.py [--kokone PATH]
 """
@@ -87,6 +88,10 @@ def settled(path, from_s, to_s):
     return [sorted(col)[len(col) // 2] for col in zip(*window)]
 
 
+def med(v):
+    return sorted(v)[len(v) // 2]
+
+
 def gap(a, b):
     return max(abs(x - y) for x, y in zip(a, b))
 
@@ -139,16 +144,40 @@ def main():
         check(not lock["fell"] and not sim_v["fell"] and abs(lock["max_tilt_deg"] - sim_tilt) <= 2.0,
               f"the open-loop dynamic walk's bytes lock-step into the MuJoCo board: {'fell at %.2f s' % lock['fell_at_s'] if lock['fell'] else 'stood'}, "
               f"largest tilt {lock['max_tilt_deg']:.1f}°; kokone-sim {'fell' if sim_v['fell'] else 'stood'}, {sim_tilt:.1f}°")
-        mj_f, fall = in_mujoco(a.kokone, d, "fall", stance, ["--initial-pitch-deg", "20"], 12.0, command="run")
-        sim_f = in_kokone_sim(a.kokone, d, "fall-sim", stance + ["--sim-pitch-deg", "20"], command="run")
-        mj_r, sim_r = readings(mj_f), readings(sim_f)
-        until = mj_r[-1][0] if mj_r else 0.0
-        same_time = [gap(c, min(sim_r, key=lambda r: abs(r[0] - t))[1]) for t, c in mj_r]
-        best_near = [min(gap(c, s) for u, s in sim_r if abs(u - t) <= 0.02) for t, c in mj_r]
-        med = lambda v: sorted(v)[len(v) // 2]
-        print(f"a fall (MuJoCo {'fell at %.2f s' % fall['fell_at_s'] if fall['fell'] else 'did not fall'}), its {len(mj_r)} readings "
-              f"over {until:.2f} s: counts apart at the same time by {med(same_time)} (median), {max(same_time)} at most; "
-              f"within ±20 ms by {med(best_near)} (median), {max(best_near)} at most")
+        # The fall, lock-step: kokone-sim's session (its gains 0, so that its bytes are the plan's
+        # whatever its sensors read) fed at its times to the MuJoCo board, whose answers to the
+        # same queries at the same physics times are compared with kokone-sim's, count by count.
+        zero = os.path.join(d, "zero-gains.json")
+        with open(zero, "w") as f:
+            json.dump({"rate_gain_s": [0, 0], "lean_gain_per_s": [0, 0]}, f)
+        fall = [*stance, "--balance-params", zero, "--sim-pitch-deg", "20"]
+        ours = {}
+        for step in ("0.001", "0.005"):
+            ours[step] = in_kokone_sim(a.kokone, d, "fall-" + step, fall + ["--sim-step-s", step], command="run")
+        mj_fall = json.loads(subprocess.run([sys.executable, os.path.join(HERE, "mujoco_ssc32.py"), "--kokone", a.kokone,
+                                             "--replay", ours["0.001"], "--replies", "--initial-pitch-deg", "20", "--duration-s", "1"],
+                                            capture_output=True, check=True, text=True).stdout)
+        theirs = [b for _, b in mj_fall.get("replies", []) if len(b) == 5]
+        fell_s = topic(ours["0.001"], "/sim/verdict")[0]["fell_at_s"]
+        for step, path in ours.items():
+            with open(path, "rb") as f:
+                rx = [(m.log_time / 1e9, json.loads(m.data)["bytes"])
+                      for _, _, m in make_reader(f).iter_messages(topics=["/ssc32/rx"])]
+            # The first answer is the first read's invalid one (all 0 in both); then readings.
+            pairs = [(t, b, c) for (t, b), c in zip([r for r in rx if len(r[1]) == 5], theirs)][1:]
+            falling = [gap(b, c) for t, b, c in pairs if t <= fell_s]
+            if not pairs:
+                check(False, "a fall: no readings to compare")
+                continue
+            t0, b0, c0 = pairs[0]
+            line = (f"a fall (20° forward about the soles' front edge; kokone-sim at {float(step) * 1e3:.0f} ms steps, "
+                    f"MuJoCo lock-step on its bytes): the first reading, {t0 * 1e3:.0f} ms in, MuJoCo {c0}, kokone-sim {b0}; "
+                    f"the {len(falling)} readings until the tilt passes 45° ({fell_s:.2f} s) {med(falling)} apart (median), "
+                    f"{max(falling)} at most")
+            if step == "0.001":
+                check(gap(b0, c0) <= 2, line)
+            else:
+                print(line)
     sys.exit(1 if failed else 0)
 
 

@@ -18,8 +18,9 @@ JSON (kokone-sim's drawn offsets, from its /sim/verdict), --sensor-delay-s.
 
 Usage:
   mujoco_ssc32.py --pty-file PATH [--duration-s S] [conditions]   # prints the pty path into PATH
-  mujoco_ssc32.py --replay RECORDING [--duration-s S] [conditions] # lock-step, the recording's bytes
-Times (--duration-s, the push's T) count from the first byte received. When the duration is
+  mujoco_ssc32.py --replay RECORDING [--replies] [--duration-s S] [conditions] # lock-step, the recording's bytes
+Times (--duration-s, the push's T) count from the first byte received (on a pty, the session's
+start); lock-step, from the recording's zero (the session's start). When the duration is
 over (or on SIGTERM) it prints its verdict as JSON on stdout: whether the
 robot fell (hip tilt beyond 45° or the torso or a shin on the floor) and when, the largest tilt,
 the bytes received, the queries answered.
@@ -192,7 +193,11 @@ def arguments(argv=None):
     ap.add_argument("--joint-offsets-rad", default="{}",
                     help="JSON {joint: rad}: each servo turns to its pulse's angle plus this (kokone-sim's /sim/verdict joint_offsets_rad)")
     ap.add_argument("--sensor-delay-s", type=float, default=0.0, help="the sensors' signals reach the pins this late")
-    return ap.parse_args(argv)
+    ap.add_argument("--replies", action="store_true", help="lock-step: the verdict lists every answer the board gave, [time s, bytes]")
+    a = ap.parse_args(argv)
+    if a.replies and not a.replay:
+        ap.error("--replies goes with --replay (a pty session records its replies itself, on /ssc32/rx)")
+    return a
 
 
 class Robot:
@@ -267,6 +272,8 @@ class Robot:
         self.max_tilt, self.fell_at, self.n = 0.0, None, 0
         # The hip every 0.1 s of the walk: time, x, y (m), heading (rad).
         self.path = []
+        # Lock-step with --replies: every answer, (time s, bytes).
+        self.replies = []
 
     @property
     def t(self):
@@ -343,6 +350,7 @@ class Robot:
             "bytes_received": self.board.received,
             "analog_reads": self.board.queries,
             "hip_path": self.path,
+            **({"replies": self.replies} if self.replies else {}),
         }
 
 
@@ -403,11 +411,18 @@ def replay(a, robot):
         raise SystemExit(f"{a.replay}: cannot read its /ssc32/tx ({type(e).__name__}: {e}); give a Kokone recording")
     if not sent:
         raise SystemExit(f"{a.replay}: no /ssc32/tx bytes to replay")
-    first = sent[0][0]
+    # A recording's times are the session's clock, whose zero is where kokone-sim's physics
+    # starts (and the built-in emulator's clock); each /ssc32/tx message is logged when its last
+    # byte has gone out at the baud rate, when a board acts on it. The session's first frame goes
+    # out at its start and is logged 14.5 ms later: fed at its time, as kokone-sim's board takes
+    # it (until 2026-12-18 the times counted from that first message, every byte 14.5 ms early
+    # against the physics).
     for when, data_in in sent:
-        while robot.t < when - first - 1e-12:
+        while robot.t < when - 1e-12:
             robot.step(robot.t)
-        robot.receive(data_in)
+        answer = robot.receive(data_in)
+        if answer and a.replies:
+            robot.replies.append([round(robot.t, 6), list(answer)])
     while robot.t < a.duration_s:
         robot.step(robot.t)
 

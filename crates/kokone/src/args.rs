@@ -107,6 +107,13 @@ pub struct SimArgs {
     /// Seeds the joint offsets and the sensors' noise (default 0).
     #[arg(long, value_name = "N", requires = "sim")]
     pub sim_seed: Option<u64>,
+    /// The physics step, seconds (default 0.005; at most 0.005): a finer step to see whether a
+    /// result depends on it.
+    #[arg(long, value_name = "SECONDS", requires = "sim")]
+    pub sim_step_s: Option<f64>,
+    /// Solver substeps per physics step (default 1).
+    #[arg(long, value_name = "N", requires = "sim")]
+    pub sim_substeps: Option<usize>,
     /// The trunk's centre of mass this far off the description's, millimetres along the hip
     /// frame's X, Y and optionally Z (a battery mounted off centre).
     #[arg(long, value_name = "X,Y[,Z]", requires = "sim", allow_hyphen_values = true)]
@@ -144,6 +151,8 @@ impl SimArgs {
             friction: self.friction.unwrap_or(d.friction),
             mass_scale: self.mass_scale.unwrap_or(d.mass_scale),
             initial_pitch_rad: self.sim_pitch_deg.map_or(d.initial_pitch_rad, f64::to_radians),
+            dt_s: self.sim_step_s.unwrap_or(d.dt_s),
+            substeps: self.sim_substeps.unwrap_or(d.substeps),
             slope_rad: match &self.sim_slope_deg {
                 Some(text) => {
                     let v = numbers("--sim-slope-deg", text, 1, 2, "PITCH[,ROLL] in degrees")?;
