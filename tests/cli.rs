@@ -184,7 +184,7 @@ fn plot_draws_a_dynamic_walks_zmp_and_centre_of_mass() {
         );
     }
     // The golden walk's smallest multibody margin, in the title.
-    assert!(svg.contains("smallest multibody ZMP margin 15.4 mm"), "{}", &svg[..400]);
+    assert!(svg.contains("smallest multibody ZMP margin 14.9 mm"), "{}", &svg[..400]);
     std::fs::remove_dir_all(&dir).ok();
     // A static walk has no ZMP picture.
     let dir = std::env::temp_dir().join(format!("kokone-plot-static-{}", std::process::id()));

@@ -29,12 +29,15 @@ pub struct FootstepRequest {
 
 impl Default for FootstepRequest {
     /// The dynamic walk's (`ZmpWalkParams::default`): 20 steps at 5 cm/s in 0.3 s steps, 20% of
-    /// each on both feet, the feet 4.5 cm apart as in the stance.
+    /// each on both feet, the feet's centres 5 cm apart: 1 cm between the 4 cm soles. At the
+    /// stance's 4.5 cm the 5 mm left between them closed where the servos droop more than the
+    /// model says (servos softer, the robot heavier): the swing sole landed on the standing
+    /// one's edge (BENCHMARKS.md, "Closed loop").
     fn default() -> Self {
         FootstepRequest {
             speed_m_s: 0.05,
             steps: 20,
-            step_width_m: 0.045,
+            step_width_m: 0.05,
             step_time_s: 0.3,
             double_support_fraction: 0.2,
         }

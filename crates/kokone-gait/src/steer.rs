@@ -36,6 +36,13 @@ use crate::stability::{signed_margin, support_polygon};
 use crate::walk::MIN_FOOT_GAP_M;
 use crate::{GaitError, PlannedPose, Stability, ZmpTick, ZmpWalkParams};
 
+/// The largest gap a swing is widened to keep from the standing sole, seen from above: the
+/// stance's 5 mm (4 cm soles 4.5 cm apart). A walk with its feet further apart lands them with
+/// its own gap, but widens its turning steps no more than for this: with the 5 cm walk's 1 cm,
+/// turning in place at 15°/s widened each step until the knee saturated, and the robot turned
+/// at 11°/s.
+const MAX_SWING_GAP_M: f64 = 0.005;
+
 const GRAVITY_M_S2: f64 = 9.81;
 
 /// Below this every component of a command is still (m/s, rad/s).
@@ -526,7 +533,7 @@ impl<'r> Steer<'r> {
             double: double as u64,
             delay: (limits.start_delay_s / params.period_s).round() as u64,
             width_m: f.step_width_m,
-            gap_m: (f.step_width_m - robot.description().foot.width_m).max(MIN_FOOT_GAP_M),
+            gap_m: (f.step_width_m - robot.description().foot.width_m).clamp(MIN_FOOT_GAP_M, MAX_SWING_GAP_M),
             lift_m: params.lift_m,
             lift_exponent: params.swing_lift_exponent,
             step_s: f.step_time_s,
@@ -840,7 +847,7 @@ mod tests {
             let p = &t.pose;
             let gap =
                 gap_m(&sole_corners(&robot, &p.world_from_right_foot), &sole_corners(&robot, &p.world_from_left_foot));
-            // The stance's 5 mm (the soles 4 cm wide, 4.5 cm apart).
+            // Never closer than the stance's 5 mm (the soles 4 cm wide, 4.5 cm apart).
             assert!(gap >= 0.005 - 1e-9, "pose {} ({}): soles {gap} m apart", p.index, p.phase);
             let hip = yaw_of(&p.world_from_hip);
             for foot in [&p.world_from_right_foot, &p.world_from_left_foot] {
@@ -860,7 +867,8 @@ mod tests {
         for pair in steps[3..steps.len() - 3].windows(2) {
             let dx = pair[1].position_m[0] - pair[0].position_m[0];
             assert!((dx - 0.015).abs() < 1e-9 && pair[1].yaw_rad == 0.0, "{pair:?}");
-            assert!((pair[1].position_m[1].abs() - 0.0225).abs() < 1e-12 && pair[0].side != pair[1].side);
+            let half_width_m = crate::footsteps::FootstepRequest::default().step_width_m / 2.0;
+            assert!((pair[1].position_m[1].abs() - half_width_m).abs() < 1e-12 && pair[0].side != pair[1].side);
         }
         // The last step puts the feet side by side; the walk ends standing between them.
         let (a, b) = (steps[steps.len() - 1], steps[steps.len() - 2]);

@@ -50,9 +50,10 @@ pub struct ZmpWalkParams {
 impl Default for ZmpWalkParams {
     /// Measured defaults (BENCHMARKS.md, "The dynamic walk"): 5 cm/s (the fastest that stands in
     /// both simulators with a margin: 10 cm/s needs the knee faster than rated, with lower feet
-    /// it falls) in 0.3 s steps (1.5 cm long, 20% on both feet), the feet 4.5 cm apart as in
-    /// the stance, the hip 1 cm low, the feet lifted 1 cm, 20 ms ticks (the board's refresh),
-    /// R 1e-9 (the cart-table ZMP follows the reference to 0.05 mm RMS), a 1 s horizon.
+    /// it falls) in 0.3 s steps (1.5 cm long, 20% on both feet), the feet 5 cm apart (the
+    /// stance's 4.5 cm let a drooping swing sole land on the standing one), the hip 1 cm low,
+    /// the feet lifted 1 cm, 20 ms ticks (the board's refresh), R 1e-9 (the cart-table ZMP
+    /// follows the reference to 0.05 mm RMS), a 1 s horizon.
     fn default() -> Self {
         ZmpWalkParams {
             footsteps: FootstepRequest::default(),

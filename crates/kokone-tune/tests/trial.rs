@@ -103,8 +103,9 @@ fn the_nominal_world_stands_and_scores_its_speed_and_a_hard_one_falls_below_zero
     assert!((0.6 * 0.05..=1.4 * 0.05).contains(&w.speed_m_s), "the hip moved at {} m/s", w.speed_m_s);
     assert_eq!(good.score.objective, good.score.speed_m_s);
     assert!(good.score.objective > 0.0);
-    // A shove of 2 N·s sideways, which no walk of this robot survives.
-    let hard = WorldRanges { push_max_n_s: 2.0, ..nominal };
+    // Servos at 40% of their stiffness on a robot half as heavy again, which no walk of this
+    // robot survives (a push drawn up to 2 N·s was not sure to be hard: 0.3 N·s inward stands).
+    let hard = WorldRanges { servo_stiffness_scale: [0.4, 0.4], mass_scale: [1.5, 1.5], ..nominal };
     let bad = trial(&robot, &calibration, &c, &hard, 2, 1, 2).unwrap();
     assert_eq!(bad.score.stood, 0, "{:?}", bad.worlds);
     assert!((-1.0..0.0).contains(&bad.score.objective), "{:?}", bad.score);

@@ -50,7 +50,7 @@ pub enum Gait {
 ///
 /// `--gait static` (the thesis'): 2 cycles, step 2 cm, foot lift 1 cm, the hip 1 cm below
 /// standing, sway chosen so that the centre of mass sits over the support foot, 0.8 s per pose.
-/// `--gait zmp`: 20 steps at 5 cm/s in 0.3 s steps (20% on both feet), the feet 4.5 cm apart,
+/// `--gait zmp`: 20 steps at 5 cm/s in 0.3 s steps (20% on both feet), the feet 5 cm apart,
 /// the hip 1 cm low, the feet lifted 1 cm, a pose (frame) every 20 ms. Both: the GA with seed 1,
 /// the built-in SSC-32 emulator on a virtual clock (the recording is then deterministic),
 /// output kokone-<UTC time>.mcap.
@@ -72,7 +72,7 @@ pub struct WalkArgs {
     #[arg(long, default_value_t = 0.2)]
     double_support_fraction: f64,
     /// Dynamic walk: distance between the feet's centres, metres.
-    #[arg(long, default_value_t = 0.045)]
+    #[arg(long, default_value_t = 0.05)]
     step_width_m: f64,
     /// Dynamic walk: control period (one frame each), seconds.
     #[arg(long, default_value_t = 0.02)]
