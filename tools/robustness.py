@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
-"""The closed loop's robustness table: both walks, open and closed loop, in kokone-sim, over
-conditions told to neither the planner nor the balance stage (issue 24).
+"""The closed loop's robustness table: the three walks (static, dynamic, steered), open and closed
+loop, in kokone-sim or MuJoCo, over conditions told to neither the planner nor the balance stage
+(issue 24).
 
     python3 tools/robustness.py [--kokone PATH] [--jobs N] [--params FILE] [--only NAME,...]
-                                [--walks static,zmp] [--loops open,closed] [--markdown]
+                                [--walks static,zmp,steered] [--loops open,closed] [--markdown]
                                 [--engine mujoco [--open-real-time]]
 
 Each case is one `kokone walk ... --sim [flags]` run; its verdict is read back from the
@@ -92,7 +93,7 @@ MUJOCO_FLAGS = {
 # (kokone-sim's draw, see board_arguments).
 MUJOCO_TAKES = set(MUJOCO_FLAGS) | {"--sim-joint-offsets-deg", "--sim-seed"}
 # How long the board runs after the first byte: the walk, and 2 s more.
-MUJOCO_DURATION_S = {"static": 24.0, "zmp": 13.0}
+MUJOCO_DURATION_S = {"static": 24.0, "zmp": 13.0, "steered": 12.5}
 
 
 def board_arguments(kokone, args):
