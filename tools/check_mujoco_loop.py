@@ -166,8 +166,8 @@ def main():
             # The first answer is the first read's invalid one (all 0 in both); then readings.
             pairs = [(t, b, c) for (t, b), c in zip([r for r in rx if len(r[1]) == 5], theirs)][1:]
             falling = [gap(b, c) for t, b, c in pairs if t <= fell_s]
-            if not pairs:
-                check(False, "a fall: no readings to compare")
+            if not falling:
+                check(False, f"a fall at {step} s steps: no readings before the tilt passed 45° to compare")
                 continue
             t0, b0, c0 = pairs[0]
             line = (f"a fall (20° forward about the soles' front edge; kokone-sim at {float(step) * 1e3:.0f} ms steps, "

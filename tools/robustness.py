@@ -188,7 +188,7 @@ def push_time(kokone, walk):
 
 def push_flag(flag, when, side):
     """PUSH,FX,FYSIDE,DURATION with the time and the stance side put in."""
-    t, fx, fy, duration = flag.split(",")
+    _, fx, fy, duration = flag.split(",")
     fy = float(fy.replace("SIDE", "")) * side if "SIDE" in fy else float(fy)
     return f"{when:.3f},{fx},{fy:g},{duration}"
 
