@@ -92,6 +92,17 @@ python3 tools/check_layout.py tools/foxglove-layout.json recordings/*.mcap
 # Tuning beyond one machine: two Optuna workers (tools/optuna_tune.py) on one SQLite study,
 # each driving `kokone trial`.
 python3 tools/check_optuna.py --kokone "$kokone"
+# What fells a trial's worlds (tools/world_ablation.py): worlds whose only condition is the joint
+# zero offsets (±3°) fall, and each stands once they are taken out, walked again from its flags.
+cat > "$scratch/offsets-only.json" <<'JSON'
+{"servo_stiffness_scale": [1, 1], "mass_scale": [1, 1], "com_offset_max_m": 0, "friction": [0.8, 0.8],
+ "slope_max_rad": 0, "push_max_n_s": 0, "joint_offset_max_rad": 0.0524, "sensor_delay_s": [0, 0]}
+JSON
+echo '{"balance": {}}' > "$scratch/default-balanced.json"
+python3 tools/world_ablation.py --kokone "$kokone" "$scratch/default-balanced.json" --worlds 2 --seed 4 \
+  --ranges "$scratch/offsets-only.json" > "$scratch/ablation.txt"
+test "$(grep -c '^world .*stands without: joint offsets$' "$scratch/ablation.txt")" = 2 || { cat "$scratch/ablation.txt"; exit 1; }
+echo "world ablation: both offset-only worlds of seed 4 fall and stand without their offsets"
 # A `kokone tune` study file: sound to `kokone check`, and each message valid against the schema
 # its channel embeds, read by the Python `mcap` package and `jsonschema`.
 echo '{"zmp": {"footsteps": {"steps": 4}}, "balance": {}}' > "$scratch/from.json"

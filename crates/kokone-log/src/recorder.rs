@@ -67,6 +67,8 @@ pub struct Recorder<W: Write + Seek> {
     sequence: u32,
     messages: BTreeMap<Topic, u64>,
     tap: Option<Tap>,
+    /// Messages are counted, not serialised or written ([`Recorder::discarding`]).
+    discard: bool,
 }
 
 impl<W: Write + Seek> std::fmt::Debug for Recorder<W> {
@@ -105,7 +107,16 @@ impl<W: Write + Seek> Recorder<W> {
         writer
             .write_metadata(&mcap::records::Metadata { name: SESSION_METADATA.into(), metadata: session.clone() })
             .map_err(mcap_error("metadata"))?;
-        Ok(Recorder { writer, channel_ids, sequence: 0, messages: BTreeMap::new(), tap: None })
+        Ok(Recorder { writer, channel_ids, sequence: 0, messages: BTreeMap::new(), tap: None, discard: false })
+    }
+
+    /// A recorder whose messages are counted but neither serialised nor written: `out` gets the
+    /// header, the schemas, the channels and the session metadata of [`Recorder::new`], then the
+    /// footer. For a session whose recording is dropped (a tuning trial's worlds: serialising
+    /// and compressing their messages took a sixth of a trial's time); a tap set on it is not
+    /// called.
+    pub fn discarding(out: W, session: &BTreeMap<String, String>) -> Result<Self, LogError> {
+        Ok(Recorder { discard: true, ..Self::new(out, session)? })
     }
 
     /// Declares a channel not declared up front ([`Topic::LATE`]), with its schema.
@@ -124,6 +135,10 @@ impl<W: Write + Seek> Recorder<W> {
 
     /// Writes one message on its channel at `log_time_ns` (nanoseconds; the session's clock).
     pub fn write<M: Message>(&mut self, log_time_ns: u64, message: &M) -> Result<(), LogError> {
+        if self.discard {
+            *self.messages.entry(M::TOPIC).or_default() += 1;
+            return Ok(());
+        }
         let data = serde_json::to_vec(message)
             .map_err(|e| LogError::Message { topic: M::TOPIC.name().into(), cause: e.to_string() })?;
         self.write_raw(M::TOPIC, log_time_ns, &data)
@@ -131,6 +146,10 @@ impl<W: Write + Seek> Recorder<W> {
 
     /// Writes one message's JSON bytes as they are (a message copied from a recording).
     pub fn write_raw(&mut self, topic: Topic, log_time_ns: u64, data: &[u8]) -> Result<(), LogError> {
+        if self.discard {
+            *self.messages.entry(topic).or_default() += 1;
+            return Ok(());
+        }
         let channel_id = match self.channel_ids.get(&topic) {
             Some(&id) => id,
             None => self.declare(topic)?,
@@ -152,11 +171,14 @@ impl<W: Write + Seek> Recorder<W> {
 
     /// Hands every message written from now on to `tap` as well.
     pub fn set_tap(&mut self, tap: Option<Tap>) {
-        self.tap = tap;
+        self.tap = tap.filter(|_| !self.discard);
     }
 
     /// Attaches a file (e.g. the URDF).
     pub fn attach(&mut self, name: &str, media_type: &str, log_time_ns: u64, data: &[u8]) -> Result<(), LogError> {
+        if self.discard {
+            return Ok(());
+        }
         self.writer
             .attach(&mcap::Attachment {
                 log_time: log_time_ns,

@@ -106,6 +106,32 @@ fn an_out_of_order_message_and_a_message_its_schema_refuses_are_found() {
     assert_eq!(report.findings.len(), 2, "{}", report.text("made", 20));
 }
 
+#[test]
+fn a_discarding_recorder_counts_its_messages_and_writes_a_sound_file_without_them() {
+    let session = BTreeMap::from([("robot".to_string(), "kokone".to_string())]);
+    let mut recorder = Recorder::discarding(Cursor::new(Vec::new()), &session).unwrap();
+    let called = std::sync::Arc::new(std::sync::atomic::AtomicU32::new(0));
+    let seen = called.clone();
+    recorder.set_tap(Some(kokone_log::Tap::new(move |_, _, _| {
+        seen.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    })));
+    for t in [1_000, 2_000, 3_000] {
+        recorder.write(t, &Log::new(Time::from_nanos(t), LogLevel::Info, "counted")).unwrap();
+    }
+    recorder.write_raw(kokone_log::Topic::Log, 4_000, b"not even JSON").unwrap();
+    recorder.attach("robot.urdf", "application/xml", 0, b"<robot/>").unwrap();
+    recorder.flush().unwrap();
+    assert_eq!(recorder.counts().get(&kokone_log::Topic::Log), Some(&4));
+    let bytes = recorder.finish().unwrap().into_inner();
+    assert_eq!(called.load(std::sync::atomic::Ordering::Relaxed), 0, "a discarding recorder calls no tap");
+    let report = check(&bytes);
+    assert!(report.is_sound(), "{}", report.text("discarded", 20));
+    assert_eq!(report.messages, 0);
+    let recording = kokone_log::read(&bytes).unwrap();
+    assert_eq!(recording.session(), Some(&session), "the header and metadata are written");
+    assert!(recording.topics().contains(&"/log"), "the channels are declared: {:?}", recording.topics());
+}
+
 /// A schema: name, encoding, data.
 type Schema<'a> = (&'a str, &'a str, &'a [u8]);
 

@@ -91,6 +91,10 @@ pub struct SessionConfig {
     /// ticks of [`BALANCE_TICK_S`] (a streamed plan's own ticks), each reading the sensors first
     /// and corrected by the balance stage; needs a port whose board has the sensors' inputs.
     pub balance: Option<kokone_balance::BalanceParams>,
+    /// Serialise and write the session's messages; `false`: count them only
+    /// ([`kokone_log::Recorder::discarding`]), for a session whose recording is dropped (a
+    /// tuning trial's worlds). What is sent and the port's verdict are the same either way.
+    pub recorded: bool,
 }
 
 /// A balanced session's control tick, when the plan is not streamed already: 50 Hz, the
@@ -122,6 +126,7 @@ impl Default for SessionConfig {
             ease_steps: 1,
             live: None,
             balance: None,
+            recorded: true,
         }
     }
 }

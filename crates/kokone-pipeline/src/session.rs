@@ -144,7 +144,8 @@ impl<'a, W: Write + Seek, P: Port> Session<'a, W, P> {
             }
             None => None,
         };
-        let mut recorder = Recorder::new(out, metadata)?;
+        let mut recorder =
+            if config.recorded { Recorder::new(out, metadata)? } else { Recorder::discarding(out, metadata)? };
         recorder.set_tap(config.live.clone());
         let t = config.base_time_ns;
         match header {

@@ -175,6 +175,26 @@ fn an_unconverged_ga_sends_nothing_for_that_pose() {
 }
 
 #[test]
+fn an_unrecorded_session_sends_the_same_bytes_and_counts_what_it_did_not_write() {
+    let (_, _, plan) = setup();
+    let run = |recorded: bool| {
+        let mut t = Transport::new(MockPort::idle_board(), guard());
+        let (bytes, result) = record(&plan, &SessionConfig { recorded, ..SessionConfig::default() }, Some(&mut t));
+        (bytes, result.unwrap(), t.port().written().to_vec())
+    };
+    let (file, summary, sent) = run(true);
+    let (dropped, unrecorded_summary, unrecorded_sent) = run(false);
+    assert!(!sent.is_empty());
+    assert_eq!(unrecorded_sent, sent, "the same bytes reach the port");
+    assert_eq!(unrecorded_summary, summary);
+    let recorded = kokone_log::read(&file).unwrap();
+    let unrecorded = kokone_log::read(&dropped).unwrap();
+    assert!(recorded.on(Topic::Ssc32Tx).count() > 0);
+    assert_eq!(unrecorded.messages.len(), 0, "nothing is serialised or written");
+    assert!(unrecorded.complete, "the file is still a closed MCAP file");
+}
+
+#[test]
 fn a_vanishing_port_stops_the_session_and_keeps_the_recording() {
     let (_, _, plan) = setup();
     let mut port = MockPort::new();

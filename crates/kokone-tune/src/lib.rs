@@ -503,6 +503,7 @@ fn walk_world(
         droop_compensation: true,
         stream: true,
         balance: candidate.balance,
+        recorded: false,
         ..SessionConfig::default()
     };
     let metadata = std::collections::BTreeMap::new();
