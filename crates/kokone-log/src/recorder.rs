@@ -113,8 +113,8 @@ impl<W: Write + Seek> Recorder<W> {
     /// A recorder whose messages are counted but neither serialised nor written: `out` gets the
     /// header, the schemas, the channels and the session metadata of [`Recorder::new`], then the
     /// footer. For a session whose recording is dropped (a tuning trial's worlds: serialising
-    /// and compressing their messages took a sixth of a trial's time); a tap set on it is not
-    /// called.
+    /// and compressing their messages took a quarter of a trial's CPU time); a tap set on it is
+    /// not called.
     pub fn discarding(out: W, session: &BTreeMap<String, String>) -> Result<Self, LogError> {
         Ok(Recorder { discard: true, ..Self::new(out, session)? })
     }
