@@ -151,3 +151,37 @@ fn a_study_is_recorded_resumes_after_a_cut_and_gives_its_best_to_walk() {
     std::fs::write(&junk, b"not an mcap file at all").unwrap();
     refused(&["tune", "--best", &s(&junk)], "junk.mcap");
 }
+
+/// The walk files in `docs/` (BENCHMARKS.md, "What fells the held-out worlds"): each walks with
+/// `kokone walk --gait zmp --params FILE --sim` and stands in the nominal world — open loop and
+/// with `--balance` for the one without balance gains, closed loop for the tuned one — within
+/// its planned travel.
+#[test]
+fn the_shipped_walk_files_stand_in_the_nominal_world() {
+    let dir = scratch("shipped-walks");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    for (file, balance) in [
+        ("docs/walk-0.2s-steps.json", false),
+        ("docs/walk-0.2s-steps.json", true),
+        ("docs/tuned-walk-seed1.json", false),
+    ] {
+        let out = dir.join(format!("{}-{balance}.mcap", file.replace('/', "-")));
+        let params = s(&root.join(file));
+        let mut args = vec!["walk", "--gait", "zmp", "--params", &params, "--sim", "--out"];
+        let out_s = s(&out);
+        args.push(&out_s);
+        if balance {
+            args.push("--balance");
+        }
+        let run = kokone(&args);
+        assert!(run.status.success(), "{file} (balance {balance}): {}", String::from_utf8_lossy(&run.stderr));
+        let rec = kokone_log::read(&std::fs::read(&out).unwrap()).unwrap();
+        let verdict: serde_json::Value = rec.on(Topic::SimVerdict).next().unwrap().decode().unwrap();
+        assert!(!verdict["fell"].as_bool().unwrap(), "{file}: {verdict}");
+        let travel = verdict["hip_travel_m"][0].as_f64().unwrap();
+        let planned = verdict["planned_hip_travel_m"][0].as_f64().unwrap();
+        assert!(travel > 0.5 * planned, "{file}: the hip went {travel} m of the {planned} m planned");
+        let closed = rec.on(Topic::ControlBalance).count() > 0;
+        assert_eq!(closed, balance || file.contains("tuned"), "{file}: closed loop {closed}");
+    }
+}
