@@ -16,7 +16,7 @@ at a time; an open loop lock-step by default (its bytes, recorded on the built-i
 replayed at their times: deterministic, whatever else the machine runs). Joint offsets there are
 kokone-sim's draw for the seed, so both engines walk the same robot.
 """
-import argparse, concurrent.futures as cf, json, os, subprocess, sys, tempfile
+import argparse, concurrent.futures as cf, json, os, shlex, subprocess, sys, tempfile
 
 from mcap.reader import make_reader
 
@@ -204,9 +204,16 @@ def main():
     ap.add_argument("--markdown", action="store_true")
     ap.add_argument("--engine", choices=["kokone-sim", "mujoco"], default="kokone-sim",
                     help="mujoco: each case on tools/mujoco_ssc32.py; closed loop in real time, one at a time")
+    ap.add_argument("--walk-args", action="append", default=[], metavar="WALK=ARGS",
+                    help="more `kokone walk` flags for one walk, e.g. \"zmp=--step-time-s 0.2 --steps 30\" (repeatable)")
     ap.add_argument("--open-real-time", action="store_true",
                     help="mujoco: the open loop in real time on the pty too (default: lock-step, the emulator's bytes replayed)")
     a = ap.parse_args()
+    for spec in a.walk_args:
+        walk, _, words = spec.partition("=")
+        if walk not in WALKS or not words:
+            raise SystemExit(f"--walk-args {spec!r}: give WALK=ARGS with WALK one of {', '.join(WALKS)}")
+        WALKS[walk] = WALKS[walk] + shlex.split(words)
     conditions = CONDITIONS
     if a.only:
         keys = a.only.split(",")
