@@ -160,10 +160,11 @@ fn a_study_is_recorded_resumes_after_a_cut_and_gives_its_best_to_walk() {
 fn the_shipped_walk_files_stand_in_the_nominal_world() {
     let dir = scratch("shipped-walks");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    for (file, balance) in [
-        ("docs/walk-0.2s-steps.json", false),
-        ("docs/walk-0.2s-steps.json", true),
-        ("docs/tuned-walk-seed1.json", false),
+    // (file, --balance, closed loop: the flag or the file's own "balance")
+    for (file, balance, closed_loop) in [
+        ("docs/walk-0.2s-steps.json", false, false),
+        ("docs/walk-0.2s-steps.json", true, true),
+        ("docs/tuned-walk-seed1.json", false, true),
     ] {
         let out = dir.join(format!("{}-{balance}.mcap", file.replace('/', "-")));
         let params = s(&root.join(file));
@@ -182,6 +183,6 @@ fn the_shipped_walk_files_stand_in_the_nominal_world() {
         let planned = verdict["planned_hip_travel_m"][0].as_f64().unwrap();
         assert!(travel > 0.5 * planned, "{file}: the hip went {travel} m of the {planned} m planned");
         let closed = rec.on(Topic::ControlBalance).count() > 0;
-        assert_eq!(closed, balance || file.contains("tuned"), "{file}: closed loop {closed}");
+        assert_eq!(closed, closed_loop, "{file} (balance {balance}): closed loop {closed}");
     }
 }

@@ -23,9 +23,9 @@ import os
 import shlex
 import subprocess
 import sys
-import tempfile
 
-from mcap.reader import make_reader
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import robustness  # noqa: E402  (its `run`: one `kokone walk --sim`, its verdict)
 
 # Each world flag, by the name of its condition, and the value that puts it back to nominal
 # (None: the flag is dropped).
@@ -50,23 +50,13 @@ def parse_flags(flags):
 
 def walk(kokone, candidate, has_balance, flags):
     """The world's walk with these flags: (fell, fell_at_s)."""
-    with tempfile.TemporaryDirectory() as d:
-        out = os.path.join(d, "run.mcap")
-        args = [kokone, "walk", "--gait", "zmp", "--solver", "analytic", "--params", candidate, "--sim"]
-        if has_balance:
-            args.append("--balance")
-        for k, v in flags.items():
-            args += [k, v]
-        p = subprocess.run(args + ["--out", out], capture_output=True, text=True)
-        verdict = None
-        if os.path.exists(out):
-            with open(out, "rb") as f:
-                for _, _, m in make_reader(f).iter_messages(topics=["/sim/verdict"]):
-                    verdict = json.loads(m.data)
-        if verdict is None or p.returncode not in (0, 4):
-            last = (p.stderr.strip().splitlines() or ["no verdict"])[-1]
-            raise SystemExit(f"world_ablation: `{shlex.join(args)}` gave no verdict: {last}")
-        return verdict["fell"], verdict.get("fell_at_s")
+    args = ["--gait", "zmp", "--solver", "analytic", "--params", candidate] + (["--balance"] if has_balance else [])
+    for k, v in flags.items():
+        args += [k, v]
+    r = robustness.run(kokone, args)
+    if "error" in r:
+        raise SystemExit(f"world_ablation: `kokone walk {shlex.join(args)} --sim` gave no verdict: {r['error']}")
+    return r["fell"], r["fell_at_s"]
 
 
 def main():
@@ -88,10 +78,15 @@ def main():
     cmd = [a.kokone, "trial", a.candidate, "--worlds", str(a.worlds), "--seed", str(a.seed)]
     if a.ranges:
         cmd += ["--ranges", a.ranges]
-    p = subprocess.run(cmd, capture_output=True, text=True)
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True)
+    except OSError as e:
+        raise SystemExit(f"world_ablation: cannot run {a.kokone}: {e}; give the kokone binary with --kokone")
     if p.returncode != 0:
         raise SystemExit(f"world_ablation: `{shlex.join(cmd)}` failed: {p.stderr.strip()}")
     trial = json.loads(p.stdout)
+    if trial["score"].get("refused"):
+        raise SystemExit(f"world_ablation: the planner refuses the candidate {a.candidate}: {trial['score']['refused']}")
 
     fallen = [w for w in trial["worlds"] if not w["stood"]]
     jobs = []
@@ -148,4 +143,9 @@ def main():
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except BrokenPipeError:
+        # A reader that closed early (`| head`): nothing more to say.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        sys.exit(1)

@@ -124,8 +124,9 @@ pub struct SteerLimits {
 
 impl Default for SteerLimits {
     /// Measured (BENCHMARKS.md, "Steering"): 5 cm/s forward (the dynamic walk's), 3 cm/s
-    /// backward, 2 cm/s sideways (at 2.5 cm/s the walk falls open loop in kokone-sim), 20°/s
-    /// turning; speeds rise by at most 0.1 m/s² and
+    /// backward, 2 cm/s sideways (at 2.5 cm/s the walk fell open loop in kokone-sim with the feet
+    /// 4.5 cm apart; with the 5 cm default 1.5–2 cm/s falls open loop there and stands closed
+    /// loop: BENCHMARKS.md, "Steering"), 20°/s turning; speeds rise by at most 0.1 m/s² and
     /// 0.6 rad/s² (3 cm/s and 10°/s a 0.3 s step; they fall at once); the first step 0.5 s after
     /// the first command.
     fn default() -> Self {

@@ -60,25 +60,25 @@ pub struct WalkArgs {
     #[arg(long, value_enum, default_value_t = Gait::Static)]
     gait: Gait,
     /// Dynamic walk: forward speed, m/s.
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = FootstepRequest::default().speed_m_s)]
     speed_m_s: f64,
     /// Dynamic walk: steps.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = FootstepRequest::default().steps)]
     steps: u32,
     /// Dynamic walk: time of one step, seconds.
-    #[arg(long, default_value_t = 0.3)]
+    #[arg(long, default_value_t = FootstepRequest::default().step_time_s)]
     step_time_s: f64,
     /// Dynamic walk: share of a step on both feet.
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = FootstepRequest::default().double_support_fraction)]
     double_support_fraction: f64,
     /// Dynamic walk: distance between the feet's centres, metres.
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = FootstepRequest::default().step_width_m)]
     step_width_m: f64,
     /// Dynamic walk: control period (one frame each), seconds.
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = ZmpWalkParams::default().period_s)]
     period_s: f64,
     /// Dynamic walk: the preview controller's jerk weight R (the ZMP error's is 1).
-    #[arg(long, default_value_t = 1e-9)]
+    #[arg(long, default_value_t = ZmpWalkParams::default().r)]
     zmp_r: f64,
     /// Walk cycles (8 poses each, after 4 initialisation poses).
     #[arg(long, default_value_t = 2)]
