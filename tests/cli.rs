@@ -184,7 +184,7 @@ fn plot_draws_a_dynamic_walks_zmp_and_centre_of_mass() {
         );
     }
     // The golden walk's smallest multibody margin, in the title.
-    assert!(svg.contains("smallest multibody ZMP margin 14.9 mm"), "{}", &svg[..400]);
+    assert!(svg.contains("smallest multibody ZMP margin 13.3 mm"), "{}", &svg[..400]);
     std::fs::remove_dir_all(&dir).ok();
     // A static walk has no ZMP picture.
     let dir = std::env::temp_dir().join(format!("kokone-plot-static-{}", std::process::id()));
@@ -281,7 +281,7 @@ fn cut_writes_a_slice_by_time_and_topic_and_refuses_a_range_outside_the_file() {
     assert_eq!(kokone(&["check", slice.to_str().unwrap()]).status.code(), Some(0));
     refused(
         &["cut", &golden, slice.to_str().unwrap(), "--start", "10"],
-        "not a range inside the recording (0 to 4.220 s)",
+        "not a range inside the recording (0 to 3.820 s)",
     );
     refused(
         &["cut", &golden, slice.to_str().unwrap(), "--topics", "/plan/zmpp"],

@@ -168,7 +168,7 @@ fn the_dynamic_walk_streams_a_frame_per_tick_and_stands_in_the_simulator() {
         "--gait",
         "zmp",
         "--steps",
-        "6",
+        "9",
         "--solver",
         "analytic",
         "--sim",
@@ -204,7 +204,8 @@ fn refused_zmp_walk(name: &str, extra: &[&str]) -> (String, std::path::PathBuf) 
 
 #[test]
 fn a_dynamic_walk_too_fast_for_the_servos_is_refused_before_anything_is_sent() {
-    let (stderr, out) = refused_zmp_walk("sim-zmp-fast", &["--speed-m-s", "0.1"]);
+    // 12 cm/s in the 0.2 s steps with their 6 mm lift: the knee would turn at 380°/s.
+    let (stderr, out) = refused_zmp_walk("sim-zmp-fast", &["--speed-m-s", "0.12"]);
     assert!(stderr.contains("servo right_knee_pitch would turn at") && stderr.contains("rated 375°/s"), "{stderr}");
     assert!(!out.exists(), "nothing recorded, nothing sent");
     std::fs::remove_dir_all(out.parent().unwrap()).ok();

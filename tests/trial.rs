@@ -152,18 +152,28 @@ fn a_study_is_recorded_resumes_after_a_cut_and_gives_its_best_to_walk() {
     refused(&["tune", "--best", &s(&junk)], "junk.mcap");
 }
 
-/// The walk files in `docs/` (BENCHMARKS.md, "What fells the held-out worlds"): each walks with
-/// `kokone walk --gait zmp --params FILE --sim` and stands in the nominal world — open loop and
-/// with `--balance` for the one without balance gains, closed loop for the tuned one — within
-/// its planned travel.
+/// The walk files in `docs/` (BENCHMARKS.md, "The default walk on 0.2 s steps"): each walks
+/// with `kokone walk --gait zmp --params FILE --sim` and stands in the nominal world — open loop
+/// and with `--balance` for those without balance gains, closed loop for the tuned one — within
+/// its planned travel; `default-walk.json` is the walk's defaults, field for field.
 #[test]
 fn the_shipped_walk_files_stand_in_the_nominal_world() {
     let dir = scratch("shipped-walks");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let default_out = dir.join("default.mcap");
+    let run = kokone(&["walk", "--gait", "zmp", "--solver", "analytic", "--out", &s(&default_out)]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let rec = kokone_log::read(&std::fs::read(&default_out).unwrap()).unwrap();
+    let recorded: serde_json::Value = rec.on(Topic::PlanParams).next().unwrap().decode().unwrap();
+    let file: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(root.join("docs/default-walk.json")).unwrap()).unwrap();
+    assert_eq!(recorded["zmp"], file["zmp"], "docs/default-walk.json is not the default walk");
     // (file, --balance, closed loop: the flag or the file's own "balance")
     for (file, balance, closed_loop) in [
-        ("docs/walk-0.2s-steps.json", false, false),
-        ("docs/walk-0.2s-steps.json", true, true),
+        ("docs/default-walk.json", false, false),
+        ("docs/default-walk.json", true, true),
+        ("docs/walk-0.3s-steps.json", false, false),
+        ("docs/walk-0.3s-steps.json", true, true),
         ("docs/tuned-walk-seed1.json", false, true),
     ] {
         let out = dir.join(format!("{}-{balance}.mcap", file.replace('/', "-")));

@@ -6,15 +6,15 @@ where it ended. kokone-sim's figures come from /sim/state (tools/steer_figures.p
 from its own hip path.
 
     tools/steer_table.py --kokone PATH [--cases NAME,…] [--engines sim,mujoco] [--loops open,closed]
-                         [--hip-height-m H]
+                         [--hip-height-m H] [--step-time-s T]
 """
 import argparse, json, math, os, subprocess, sys, tempfile, time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 STEADY_FROM_S = 1.5
-# The speeds are measured over whole strides (two steps of 0.3 s): the hip sways a centimetre
-# or two from side to side each step, and a window that ends half a stride off adds that sway.
-STRIDE_S = 0.6
+# The speeds are measured over whole strides (two steps): the hip sways a centimetre or two from
+# side to side each step, and a window that ends half a stride off adds that sway.
+STEP_TIME_S = 0.2  # FootstepRequest::default().step_time_s
 LOWER_S = 1.0  # the hip lowered before the walk (ZmpWalkParams::default().lower_s)
 
 
@@ -38,7 +38,7 @@ CASES = {
 }
 
 
-def figures(path, commands):
+def figures(path, commands, stride_s):
     """Speeds over each command's steady part and the end, from a hip path [(t, x, y, yaw)]
     whose time starts with the session."""
     yaws = [path[0][3]]
@@ -52,8 +52,8 @@ def figures(path, commands):
         end = LOWER_S + commands[i + 1][0] if i + 1 < len(commands) else path[-1][0]
         if end - start <= STEADY_FROM_S + 0.5 or not any(c[1:]):
             continue
-        strides = math.floor((end - start - STEADY_FROM_S) / STRIDE_S + 1e-9)
-        k0, k1 = at(start + STEADY_FROM_S), at(start + STEADY_FROM_S + strides * STRIDE_S)
+        strides = math.floor((end - start - STEADY_FROM_S) / stride_s + 1e-9)
+        k0, k1 = at(start + STEADY_FROM_S), at(start + STEADY_FROM_S + strides * stride_s)
         dt = path[k1][0] - path[k0][0]
         h = yaws[k0]
         dx, dy = path[k1][1] - path[k0][1], path[k1][2] - path[k0][2]
@@ -108,6 +108,7 @@ def main():
     ap.add_argument("--engines", default="sim,mujoco")
     ap.add_argument("--loops", default="open,closed")
     ap.add_argument("--hip-height-m", help="the walk's hip height (default: the steered walk's)")
+    ap.add_argument("--step-time-s", type=float, help=f"the walk's step time (default: the walk's, {STEP_TIME_S} s)")
     a = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as d:
@@ -121,11 +122,13 @@ def main():
                         continue
                     if a.hip_height_m:
                         balance = balance + ["--hip-height-m", a.hip_height_m]
+                    if a.step_time_s:
+                        balance = balance + ["--step-time-s", str(a.step_time_s)]
                     if engine == "sim":
                         fell, tilt, path = run_sim(a.kokone, d, "s", file, balance)
                     else:
                         fell, tilt, path = run_mujoco(a.kokone, d, "m", file, balance, commands[-1][0] + LOWER_S + 4.0)
-                    segs, end = figures(path, commands)
+                    segs, end = figures(path, commands, 2 * (a.step_time_s or STEP_TIME_S))
                     speeds = "; ".join(f"{s[0] * 100:+.1f}, {s[1] * 100:+.1f} cm/s, {s[2]:+.1f}°/s" for s in segs)
                     row = f"| {case} | {'kokone-sim' if engine == 'sim' else 'MuJoCo'} | {loop} | {'FELL' if fell else 'stood'} | {tilt:.1f}° | {speeds if not fell else '—'} | {end[0] * 100:.1f} cm, {end[1]:+.1f}° |"
                     print(row, flush=True)

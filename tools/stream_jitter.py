@@ -7,7 +7,7 @@ busy with another process while the session runs.
 
     python3 tools/stream_jitter.py KOKONE_BINARY [--load] [--runs N] [-- extra walk args]
 
-Runs `kokone walk --gait zmp --solver analytic --pty-emulator` (20 steps at 5 cm/s, a frame every
+Runs `kokone walk --gait zmp --solver analytic --pty-emulator` (30 steps at 5 cm/s, a frame every
 20 ms, 50 Hz) and prints, per run and over all runs, the median, p99 and largest lateness and
 the frames later than 1 ms; compares with the session's own /log line.
 """

@@ -76,7 +76,7 @@ stance=recordings/targets/stance-10s.json
 for walk in walk-analytic walk-ga-seed1; do
   "$kokone" replay "recordings/$walk.mcap" --sim --out "$scratch/sim-$walk.mcap" > /dev/null
 done
-# The dynamic walk (20 steps at 5 cm/s, a frame every 20 ms) in both engines.
+# The dynamic walk (30 steps at 5 cm/s, a frame every 20 ms) in both engines.
 "$kokone" walk --gait zmp --solver analytic --sim --out "$scratch/sim-zmp.mcap" > /dev/null
 python3 tools/check_sim_mujoco.py "$scratch"/sim-*.mcap recordings/sim-*.mcap
 # The closed loop closed in MuJoCo: an unchanged `kokone walk --port PTY --balance` against

@@ -28,17 +28,19 @@ pub struct FootstepRequest {
 }
 
 impl Default for FootstepRequest {
-    /// The dynamic walk's (`ZmpWalkParams::default`): 20 steps at 5 cm/s in 0.3 s steps, 20% of
-    /// each on both feet, the feet's centres 5 cm apart: 1 cm between the 4 cm soles. At the
-    /// stance's 4.5 cm the 5 mm left between them closed where the servos droop more than the
-    /// model says (servos softer, the robot heavier): the swing sole landed on the standing
-    /// one's edge (BENCHMARKS.md, "Closed loop").
+    /// The dynamic walk's (`ZmpWalkParams::default`): 30 steps at 5 cm/s in 0.2 s steps (1 cm
+    /// long), 20% of each on both feet, the feet's centres 5 cm apart: 1 cm between the 4 cm
+    /// soles. At the stance's 4.5 cm the 5 mm left between them closed where the servos droop
+    /// more than the model says (servos softer, the robot heavier): the swing sole landed on the
+    /// standing one's edge (BENCHMARKS.md, "Closed loop"). The 0.3 s steps of before stood in
+    /// fewer random worlds and conditions, open and closed loop, in both engines (BENCHMARKS.md,
+    /// "The default walk on 0.2 s steps").
     fn default() -> Self {
         FootstepRequest {
             speed_m_s: 0.05,
-            steps: 20,
+            steps: 30,
             step_width_m: 0.05,
-            step_time_s: 0.3,
+            step_time_s: 0.2,
             double_support_fraction: 0.2,
         }
     }

@@ -48,6 +48,16 @@ const GRAVITY_M_S2: f64 = 9.81;
 /// Below this every component of a command is still (m/s, rad/s).
 const STILL: f64 = 1e-9;
 
+/// From a command to the footsteps it places ([`SteerLimits::command_lead_s`]), s. The preview
+/// controller corrects the divergent component of a change it sees coming (`x + ẋ/ω`,
+/// ω = √(g/z) ≈ 7 /s) in a tick or two: a stop seen just before a step began jerked the cart's
+/// ZMP up to 4 cm off and put the multibody ZMP up to 17.8 mm past the sole with 0.2 s steps
+/// (4.1 mm with 0.3 s steps). Measured over 20 times of a stop or change in a stride (forward,
+/// sideways, to a turn, to backward): the worst multibody margin is −17.8 mm with no lead,
+/// −1.3 mm at 0.2 s, 11.7 mm at 0.3 s (and 11.4 mm with 0.3 s steps), 10.5 mm at 0.4 s.
+/// The start delay includes it, so a start is no later.
+const COMMAND_LEAD_S: f64 = 0.3;
+
 /// How far a footstep may be widened to keep the soles apart, m.
 const MAX_WIDENING_M: f64 = 0.03;
 
@@ -120,6 +130,9 @@ pub struct SteerLimits {
     pub max_turn_acceleration_rad_s2: f64,
     /// From a command to the first step when standing, s.
     pub start_delay_s: f64,
+    /// From a command to the footsteps it places, s (at most `start_delay_s`): the preview
+    /// sees each change this long before a step takes it.
+    pub command_lead_s: f64,
 }
 
 impl Default for SteerLimits {
@@ -127,7 +140,7 @@ impl Default for SteerLimits {
     /// backward, 2 cm/s sideways (at 2.5 cm/s the walk fell open loop in kokone-sim with the feet
     /// 4.5 cm apart; with the 5 cm default 1.5–2 cm/s falls open loop there and stands closed
     /// loop: BENCHMARKS.md, "Steering"), 20°/s turning; speeds rise by at most 0.1 m/s² and
-    /// 0.6 rad/s² (3 cm/s and 10°/s a 0.3 s step; they fall at once); the first step 0.5 s after
+    /// 0.6 rad/s² (2 cm/s and 7°/s a 0.2 s step; they fall at once); the first step 0.5 s after
     /// the first command.
     fn default() -> Self {
         SteerLimits {
@@ -138,6 +151,7 @@ impl Default for SteerLimits {
             max_acceleration_m_s2: 0.1,
             max_turn_acceleration_rad_s2: 0.6,
             start_delay_s: 0.5,
+            command_lead_s: COMMAND_LEAD_S,
         }
     }
 }
@@ -169,7 +183,13 @@ impl SteerLimits {
             rise(self.max_turn_acceleration_rad_s2),
             "an acceleration in (0, 100] rad/s²",
         )?;
-        check("start_delay_s", self.start_delay_s, (0.0..=10.0).contains(&self.start_delay_s), "0 to 10 s")
+        check("start_delay_s", self.start_delay_s, (0.0..=10.0).contains(&self.start_delay_s), "0 to 10 s")?;
+        check(
+            "command_lead_s",
+            self.command_lead_s,
+            (0.0..=self.start_delay_s).contains(&self.command_lead_s),
+            "0 s to the start delay",
+        )
     }
 
     /// The command within the limits: each speed clamped, then all three scaled down together
@@ -296,6 +316,9 @@ struct GaitTick {
 struct Timing {
     step: u64,
     double: u64,
+    /// From a command to the footsteps it places.
+    lead: u64,
+    /// From a command in force, standing, to the first step (the start delay less the lead).
     delay: u64,
     width_m: f64,
     /// The least gap between the soles from above: the stance's (width less a sole's), or
@@ -499,6 +522,10 @@ pub struct Steer<'r> {
     gait: Gait,
     /// The latest command, limited.
     wanted: [f64; 3],
+    /// The command the footsteps take now.
+    in_force: [f64; 3],
+    /// Commands taken but not yet in force: from which tick, the command.
+    pending: std::collections::VecDeque<(u64, [f64; 3])>,
     /// The next tick.
     k: u64,
     /// The cart's state per axis (x, y): position, speed, acceleration; and the summed error.
@@ -532,7 +559,8 @@ impl<'r> Steer<'r> {
         let timing = Timing {
             step: step as u64,
             double: double as u64,
-            delay: (limits.start_delay_s / params.period_s).round() as u64,
+            lead: (limits.command_lead_s / params.period_s).round() as u64,
+            delay: ((limits.start_delay_s - limits.command_lead_s) / params.period_s).round() as u64,
             width_m: f.step_width_m,
             gap_m: (f.step_width_m - robot.description().foot.width_m).clamp(MIN_FOOT_GAP_M, MAX_SWING_GAP_M),
             lift_m: params.lift_m,
@@ -574,6 +602,8 @@ impl<'r> Steer<'r> {
             com_height_m: com.z,
             gait,
             wanted: [0.0; 3],
+            in_force: [0.0; 3],
+            pending: std::collections::VecDeque::new(),
             k: 0,
             cart: [Vector3::new(mid[0], 0.0, 0.0), Vector3::new(mid[1], 0.0, 0.0)],
             error_sum: [0.0; 2],
@@ -633,7 +663,13 @@ impl<'r> Steer<'r> {
     /// reports if it is not what was asked.
     pub fn command(&mut self, command: &VelocityCommand) -> [f64; 3] {
         self.wanted = self.limits.clamp(command.velocity());
+        self.pending.push_back((self.k + self.timing.lead, self.wanted));
         self.wanted
+    }
+
+    /// The command the footsteps take at tick `k` (now or ahead) by what is known now.
+    fn in_force_at(&self, k: u64) -> [f64; 3] {
+        self.pending.iter().rev().find(|(at, _)| *at <= k).map_or(self.in_force, |(_, c)| *c)
     }
 
     /// The time of the next tick, s since the walk's start.
@@ -646,6 +682,8 @@ impl<'r> Steer<'r> {
         self.gait.standing
             && self.gait.start_at.is_none()
             && self.wanted.iter().all(|c| c.abs() <= STILL)
+            && self.in_force.iter().all(|c| c.abs() <= STILL)
+            && self.pending.iter().all(|(_, c)| c.iter().all(|v| v.abs() <= STILL))
             && self.gait.settle.is_none_or(|(at, _)| self.k >= at + self.timing.double + self.gains.g_d.len() as u64)
     }
 
@@ -658,12 +696,16 @@ impl<'r> Steer<'r> {
     pub fn tick(&mut self) -> Result<SteerTick, GaitError> {
         let k = self.k;
         let (robot, limits, timing) = (self.robot, self.limits, self.timing);
-        let g = self.gait.advance(k, self.wanted, robot, &limits, &timing);
-        // The reference ahead, if the command held.
+        while self.pending.front().is_some_and(|(at, _)| *at <= k) {
+            self.in_force = self.pending.pop_front().map_or(self.in_force, |(_, c)| c);
+        }
+        let g = self.gait.advance(k, self.in_force, robot, &limits, &timing);
+        // The reference ahead, if the latest command held.
         let mut ahead = self.gait.clone();
         let horizon = self.gains.g_d.len() as u64;
-        let future: Vec<[f64; 2]> =
-            (1..=horizon).map(|j| ahead.advance(k + j, self.wanted, robot, &limits, &timing).zmp_m).collect();
+        let future: Vec<[f64; 2]> = (1..=horizon)
+            .map(|j| ahead.advance(k + j, self.in_force_at(k + j), robot, &limits, &timing).zmp_m)
+            .collect();
         let (a, b, c) = self.gains.params.cart_table();
         let mut samples = [(0.0, 0.0, 0.0); 2];
         for axis in 0..2 {
@@ -863,11 +905,11 @@ mod tests {
     fn straight_ahead_the_steps_are_the_straight_walks() {
         let ticks = walk(&[cmd(0.0, 0.05, 0.0, 0.0), cmd(4.0, 0.0, 0.0, 0.0)], 4.0);
         let steps: Vec<Footstep> = ticks.iter().filter_map(|t| t.footstep).collect();
-        // Speed rises 3 cm/s a step: 1.5 cm/s half a step, then 4.5, then 5 cm/s (1.5 cm steps).
-        assert!((steps[0].position_m[0] - 0.03 * 0.3 / 2.0).abs() < 1e-12, "{:?}", steps[0]);
-        for pair in steps[3..steps.len() - 3].windows(2) {
+        // Speed rises 2 cm/s a 0.2 s step: 2 cm/s half a step, then 4, then 5 cm/s (1 cm steps).
+        assert!((steps[0].position_m[0] - 0.02 * 0.2 / 2.0).abs() < 1e-12, "{:?}", steps[0]);
+        for pair in steps[4..steps.len() - 3].windows(2) {
             let dx = pair[1].position_m[0] - pair[0].position_m[0];
-            assert!((dx - 0.015).abs() < 1e-9 && pair[1].yaw_rad == 0.0, "{pair:?}");
+            assert!((dx - 0.01).abs() < 1e-9 && pair[1].yaw_rad == 0.0, "{pair:?}");
             let half_width_m = crate::footsteps::FootstepRequest::default().step_width_m / 2.0;
             assert!((pair[1].position_m[1].abs() - half_width_m).abs() < 1e-12 && pair[0].side != pair[1].side);
         }

@@ -48,17 +48,19 @@ pub struct ZmpWalkParams {
 }
 
 impl Default for ZmpWalkParams {
-    /// Measured defaults (BENCHMARKS.md, "The dynamic walk"): 5 cm/s (the fastest that stands in
-    /// both simulators with a margin: 10 cm/s needs the knee faster than rated, with lower feet
-    /// it falls) in 0.3 s steps (1.5 cm long, 20% on both feet), the feet 5 cm apart (the
-    /// stance's 4.5 cm let a drooping swing sole land on the standing one), the hip 1 cm low,
-    /// the feet lifted 1 cm, 20 ms ticks (the board's refresh), R 1e-9 (the cart-table ZMP
-    /// follows the reference to 0.05 mm RMS), a 1 s horizon.
+    /// Measured defaults (BENCHMARKS.md, "The dynamic walk" and "The default walk on 0.2 s
+    /// steps"): 5 cm/s (the fastest that stands in both simulators with a margin: 10 cm/s needs
+    /// the knee faster than rated) in 0.2 s steps (1 cm long, 20% on both feet), the feet 5 cm
+    /// apart (the stance's 4.5 cm let a drooping swing sole land on the standing one), the hip
+    /// 1 cm low, the feet lifted 6 mm (at 7.5 mm the 0.2 s steps fall open loop in kokone-sim's
+    /// nominal world; 6–7 mm stand alike), 20 ms ticks (the board's refresh), R 1e-9 (the
+    /// cart-table ZMP follows the reference to 0.05 mm RMS), a 1 s horizon. The file
+    /// `docs/default-walk.json` holds the same values (tested).
     fn default() -> Self {
         ZmpWalkParams {
             footsteps: FootstepRequest::default(),
             hip_height_m: 0.208,
-            lift_m: 0.01,
+            lift_m: 0.006,
             swing_lift_exponent: 3.0,
             period_s: 0.02,
             lower_s: 1.0,
@@ -346,7 +348,8 @@ mod tests {
         let robot = Robot::kokone();
         let walk = plan_zmp_walk(&robot, &ZmpWalkParams::default()).unwrap();
         let p = ZmpWalkParams::default();
-        let ticks = ((2.0 * footsteps::STANDING_S + p.footsteps.step_time_s * 20.0) / p.period_s).round() as usize + 1;
+        let steps = f64::from(p.footsteps.steps);
+        let ticks = ((2.0 * footsteps::STANDING_S + p.footsteps.step_time_s * steps) / p.period_s).round() as usize + 1;
         assert_eq!(walk.ticks.len(), ticks);
         assert_eq!(walk.poses.len(), ticks + 1);
         // The robot's centre of mass is the cart's.
@@ -355,9 +358,10 @@ mod tests {
             assert!(gap < 1e-6, "{t:?}");
         }
         assert!(walk.min_multibody_margin_m >= 0.005, "multibody ZMP margin {} m", walk.min_multibody_margin_m);
-        // It walks: the centre of mass ends between the last two footsteps, 18.5 step lengths on.
+        // It walks: the centre of mass ends between the last two footsteps, 1.5 step lengths
+        // short of one per step (the first is half a step, the last closes up).
         let last = walk.footsteps.last().unwrap().position_m[0];
-        assert!((last - 0.015 * 18.5).abs() < 1e-9, "{last}");
+        assert!((last - p.footsteps.step_length_m() * (steps - 1.5)).abs() < 1e-9, "{last}");
         let end = walk.ticks.last().unwrap().robot_com_m[0];
         assert!((end - last).abs() < 0.002, "{end}");
     }
@@ -373,19 +377,20 @@ mod tests {
         let p = ZmpWalkParams { swing_lift_exponent: 5.0, ..ZmpWalkParams::default() };
         let walk = plan_zmp_walk(&robot, &p).unwrap();
         let lifted = walk.poses.iter().map(|q| q.world_from_right_foot.translation.z).fold(0.0, f64::max);
-        assert!(lifted > 0.009 && lifted <= 0.0101, "{lifted}");
+        assert!(lifted > 0.9 * p.lift_m && lifted <= p.lift_m + 1e-4, "{lifted}");
     }
 
     #[test]
-    fn from_2_to_10_cm_s_the_multibody_zmp_keeps_15_mm_inside() {
+    fn from_2_to_12_cm_s_the_multibody_zmp_keeps_13_mm_inside() {
         let robot = Robot::kokone();
-        for speed_m_s in [0.02, 0.05, 0.1] {
+        // In 0.2 s steps with the feet lifted 5 mm (at 6 mm the knee cannot follow at 12 cm/s).
+        // The swing leg's faster than in 0.3 s steps, where the margin was 15 mm from 2 to 10 cm/s.
+        for speed_m_s in [0.02, 0.05, 0.1, 0.12] {
             let mut p = ZmpWalkParams::default();
             p.footsteps.speed_m_s = speed_m_s;
-            // Feet lifted 5 mm: at 1 cm the knee cannot follow from 10 cm/s on.
             p.lift_m = 0.005;
             let walk = plan_zmp_walk(&robot, &p).unwrap();
-            assert!(walk.min_multibody_margin_m > 0.015, "{speed_m_s} m/s: {}", walk.min_multibody_margin_m);
+            assert!(walk.min_multibody_margin_m > 0.013, "{speed_m_s} m/s: {}", walk.min_multibody_margin_m);
             // The swinging leg moves the multibody ZMP away from the cart's, by millimetres.
             let gap = walk.ticks.iter().map(|t| (t.cart_m[1] - t.multibody_m[1]).abs()).fold(0.0, f64::max);
             assert!(gap > 1e-3 && gap < 1e-2, "{speed_m_s} m/s: {gap}");
@@ -405,8 +410,11 @@ mod tests {
         refused(|p| p.footsteps.speed_m_s = -0.1, "speed_m_s");
         refused(|p| p.period_s = f64::NAN, "period_s");
         refused(|p| p.hip_height_m = 0.3, "outside the leg's reach");
-        refused(|p| p.footsteps.speed_m_s = 1.0, "outside its range");
-        // 10 cm/s: the swing knee would need more than the BMS-380MAX's 375°/s.
-        refused(|p| p.footsteps.speed_m_s = 0.1, "servo right_knee_pitch would turn at");
+        // 1 m/s: 20 cm steps.
+        refused(|p| p.footsteps.speed_m_s = 1.0, "outside the leg's reach");
+        // 12 cm/s with the 6 mm lift: the swing knee would need more than the BMS-380MAX's
+        // 375°/s; 15 cm/s, the hip.
+        refused(|p| p.footsteps.speed_m_s = 0.12, "servo right_knee_pitch would turn at");
+        refused(|p| p.footsteps.speed_m_s = 0.15, "servo right_hip_pitch would turn at");
     }
 }

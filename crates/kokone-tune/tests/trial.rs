@@ -1,6 +1,7 @@
 //! The worlds and the trial: drawn within their ranges and the same for a seed whatever the
 //! count or the threads; the score orders falls below stands; bad input refused.
 
+use kokone_gait::ZmpWalkParams;
 use kokone_model::Robot;
 use kokone_ssc32::Calibration;
 use kokone_tune::{Candidate, REFUSED_OBJECTIVE, TuneError, World, WorldRanges, trial};
@@ -137,7 +138,7 @@ fn a_walk_the_planner_refuses_scores_below_every_fall_and_nonsense_is_an_error()
     let partial: Candidate =
         serde_json::from_str(r#"{"zmp": {"footsteps": {"speed_m_s": 0.04}}, "balance": {}}"#).unwrap();
     assert_eq!(partial.zmp.footsteps.speed_m_s, 0.04);
-    assert_eq!(partial.zmp.footsteps.steps, 20);
+    assert_eq!(partial.zmp.footsteps.steps, ZmpWalkParams::default().footsteps.steps);
     assert_eq!(partial.balance, Some(kokone_balance::BalanceParams::default()));
 }
 

@@ -50,8 +50,8 @@ pub enum Gait {
 ///
 /// `--gait static` (the thesis'): 2 cycles, step 2 cm, foot lift 1 cm, the hip 1 cm below
 /// standing, sway chosen so that the centre of mass sits over the support foot, 0.8 s per pose.
-/// `--gait zmp`: 20 steps at 5 cm/s in 0.3 s steps (20% on both feet), the feet 5 cm apart,
-/// the hip 1 cm low, the feet lifted 1 cm, a pose (frame) every 20 ms. Both: the GA with seed 1,
+/// `--gait zmp`: 30 steps at 5 cm/s in 0.2 s steps (20% on both feet), the feet 5 cm apart,
+/// the hip 1 cm low, the feet lifted 6 mm, a pose (frame) every 20 ms. Both: the GA with seed 1,
 /// the built-in SSC-32 emulator on a virtual clock (the recording is then deterministic),
 /// output kokone-<UTC time>.mcap.
 #[derive(Debug, Args)]
@@ -86,9 +86,9 @@ pub struct WalkArgs {
     /// Step length, metres.
     #[arg(long, default_value_t = 0.02)]
     step_length_m: f64,
-    /// Foot lift, metres.
-    #[arg(long, default_value_t = 0.01)]
-    foot_lift_m: f64,
+    /// Foot lift, metres (default: 1 cm in the static walk, 6 mm in the dynamic walk).
+    #[arg(long)]
+    foot_lift_m: Option<f64>,
     /// Hip height while walking, metres (default: 1 cm below the standing height; a steered
     /// walk's 1.4 cm below).
     #[arg(long)]
@@ -121,7 +121,8 @@ pub struct WalkArgs {
     teleop: bool,
     /// Steered walk: its limits, a JSON file of `{"max_forward_m_s", "max_backward_m_s",
     /// "max_sideways_m_s", "max_turn_rad_s", "max_acceleration_m_s2",
-    /// "max_turn_acceleration_rad_s2", "start_delay_s"}` (every field has a default).
+    /// "max_turn_acceleration_rad_s2", "start_delay_s", "command_lead_s"}` (every field has a
+    /// default).
     #[arg(long, value_name = "FILE")]
     steer_limits: Option<PathBuf>,
     /// Steered walk: a client that sends no command for this long is taken to have gone, and
@@ -173,7 +174,7 @@ pub fn walk(robot: &Robot, calibration: &Calibration, args: &WalkArgs, files: Fi
     }
     let params = WalkParams {
         step_length_m: args.step_length_m,
-        foot_lift_m: args.foot_lift_m,
+        foot_lift_m: args.foot_lift_m.unwrap_or(WalkParams::default().foot_lift_m),
         hip_height_m: args.hip_height_m,
         lateral_sway_m: args.lateral_sway_m,
         pose_duration_s: args.pose_duration_s,
@@ -206,7 +207,7 @@ fn zmp_params(args: &WalkArgs) -> anyhow::Result<(ZmpWalkParams, Option<kokone_b
             double_support_fraction: args.double_support_fraction,
         },
         hip_height_m: args.hip_height_m.unwrap_or(defaults.hip_height_m),
-        lift_m: args.foot_lift_m,
+        lift_m: args.foot_lift_m.unwrap_or(defaults.lift_m),
         period_s: args.period_s,
         r: args.zmp_r,
         ..defaults
