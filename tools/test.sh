@@ -52,10 +52,10 @@ echo "foreign MCAP: $(ls "$scratch"/foreign/*.mcap | wc -l) files of the Python 
 bash tools/check_foxglove.sh "$scratch/walk.mcap"
 python3 tools/check_urdf.py "$kokone"
 bash tools/check_rrd.sh "$kokone" "$scratch/walk.mcap"
-# The dynamic walk's recording (4 steps: the hip lowered, then 161 ticks of 20 ms), with its
-# footsteps, ZMPs and centre of mass, through the same readers.
-"$kokone" walk --gait zmp --steps 4 --solver analytic --out "$scratch/zmp.mcap" > /dev/null
-python3 tools/check_mcap.py "$scratch/zmp.mcap" --poses 162 --dynamic
+# The dynamic walk's recording (4 steps of 0.2 s: the hip lowered, then 141 ticks of 20 ms), with
+# its footsteps, ZMPs and centre of mass, through the same readers.
+"$kokone" walk --gait zmp --steps 4 --step-time-s 0.2 --solver analytic --out "$scratch/zmp.mcap" > /dev/null
+python3 tools/check_mcap.py "$scratch/zmp.mcap" --poses 142 --dynamic
 bash tools/check_foxglove.sh "$scratch/zmp.mcap"
 bash tools/check_rrd.sh "$kokone" "$scratch/zmp.mcap"
 bash tools/check_keyboard.sh "$kokone" recordings/walk-analytic.mcap
@@ -94,12 +94,14 @@ python3 tools/check_layout.py tools/foxglove-layout.json recordings/*.mcap
 python3 tools/check_optuna.py --kokone "$kokone"
 # What fells a trial's worlds (tools/world_ablation.py): worlds whose only condition is the joint
 # zero offsets (±3°) fall, and each stands once they are taken out, walked again from its flags.
+# The walk is the 0.3 s one of before, closed loop (the default on 0.2 s steps stands both).
 cat > "$scratch/offsets-only.json" <<'JSON'
 {"servo_stiffness_scale": [1, 1], "mass_scale": [1, 1], "com_offset_max_m": 0, "friction": [0.8, 0.8],
  "slope_max_rad": 0, "push_max_n_s": 0, "joint_offset_max_rad": 0.0524, "sensor_delay_s": [0, 0]}
 JSON
-echo '{"balance": {}}' > "$scratch/default-balanced.json"
-python3 tools/world_ablation.py --kokone "$kokone" "$scratch/default-balanced.json" --worlds 2 --seed 4 \
+python3 -c 'import json, sys; d = json.load(open(sys.argv[1])); d["balance"] = {}; print(json.dumps(d))' \
+  docs/walk-0.3s-steps.json > "$scratch/walk-0.3s-balanced.json"
+python3 tools/world_ablation.py --kokone "$kokone" "$scratch/walk-0.3s-balanced.json" --worlds 2 --seed 4 \
   --ranges "$scratch/offsets-only.json" > "$scratch/ablation.txt"
 test "$(grep -c '^world .*stands without: joint offsets$' "$scratch/ablation.txt")" = 2 || { cat "$scratch/ablation.txt"; exit 1; }
 echo "world ablation: both offset-only worlds of seed 4 fall and stand without their offsets"

@@ -954,6 +954,25 @@ mod tests {
     }
 
     #[test]
+    fn a_stop_or_a_change_at_any_moment_of_a_stride_keeps_the_zmp_inside() {
+        // Every 20 ms of a 0.4 s stride: without the command lead, a stop just before a step
+        // put the multibody ZMP 17.8 mm past the sole.
+        for i in 0..20 {
+            let t = 4.0 + 0.02 * f64::from(i);
+            for commands in [
+                vec![cmd(0.0, 0.0, 0.02, 0.0), VelocityCommand::stop(t)],
+                vec![cmd(0.0, 0.05, 0.0, 0.0), VelocityCommand::stop(t)],
+                vec![cmd(0.0, 0.05, 0.0, 0.0), cmd(t, 0.0, 0.0, 0.3), VelocityCommand::stop(t + 3.0)],
+                vec![cmd(0.0, 0.05, 0.0, 0.0), cmd(t, -0.03, 0.0, 0.0), VelocityCommand::stop(t + 3.0)],
+            ] {
+                let end = commands.last().unwrap().t_s;
+                let margin = check(&walk(&commands, end));
+                assert!(margin > 0.01, "{commands:?}: multibody margin {margin}");
+            }
+        }
+    }
+
+    #[test]
     fn a_changed_command_replans_without_a_jolt() {
         // The cart's acceleration from tick to tick: a straight walk's, and one that turns
         // while walking, then goes sideways, then stops.
