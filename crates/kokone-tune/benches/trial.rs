@@ -1,11 +1,11 @@
 //! Trial speed: `cargo bench -p kokone-tune`.
 //!
-//! One trial of the default candidate (the 20-step dynamic walk at 5 cm/s, balanced) in 2 and in
-//! 10 worlds of seed 1 drawn from the default ranges, on 1 thread and on 2: each world a whole
-//! session against its own simulated board, a fallen one ended at its fall. Trials per minute =
+//! One trial of the default candidate (the dynamic walk at 5 cm/s, 30 steps of 0.2 s, balanced)
+//! in 2 and in 10 worlds of seed 1 drawn from the default ranges, on 1 thread and on 2: each world
+//! a whole session against its own simulated board, a fallen one ended at its fall. Trials per minute =
 //! 60 s ÷ the median; the speed-up from 1 to 2 threads = the 1-thread median ÷ the 2-thread one
-//! (with 2 worlds of unequal length — one falls at 3.3 s — the longer bounds the 2-thread time:
-//! the 10-world trial is the fairer measure of the pool).
+//! (when worlds differ in length — one falls early — the longest bounds the 2-thread time: the
+//! 10-world trial is the fairer measure of the pool).
 
 use std::hint::black_box;
 
