@@ -146,6 +146,12 @@ fn bad_steering_input_is_one_line_naming_it() {
     let limits = f("limits", &json!({"max_turn_rad_s": -1}));
     let stop = f("stop", &json!([cmd(0.0, 0.0, 0.0, 0.0)]));
     refused(&["walk", "--gait", "zmp", "--commands", &stop, "--steer-limits", &limits, "--no-port"], "max_turn_rad_s");
+    // The lead may not outlast the start delay: the first step would come before its command.
+    let lead = f("lead", &json!({"command_lead_s": 0.6}));
+    refused(
+        &["walk", "--gait", "zmp", "--commands", &stop, "--steer-limits", &lead, "--no-port"],
+        "up to start_delay_s",
+    );
     refused(
         &["walk", "--gait", "zmp", "--commands", &stop, "--command-timeout-s", "0", "--no-port"],
         "--command-timeout-s",

@@ -14,8 +14,11 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 STEADY_FROM_S = 1.5
 # The speeds are measured over whole strides (two steps): the hip sways a centimetre or two from
 # side to side each step, and a window that ends half a stride off adds that sway.
-STEP_TIME_S = 0.2  # FootstepRequest::default().step_time_s
-LOWER_S = 1.0  # the hip lowered before the walk (ZmpWalkParams::default().lower_s)
+# The walk's defaults, from the file `tests/trial.rs` holds equal to them: the step time, and the
+# time the hip is lowered before the walk.
+_DEFAULTS = json.load(open(os.path.join(HERE, "..", "docs", "default-walk.json")))["zmp"]
+STEP_TIME_S = _DEFAULTS["footsteps"]["step_time_s"]
+LOWER_S = _DEFAULTS["lower_s"]
 
 
 def square():

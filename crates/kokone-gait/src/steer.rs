@@ -188,7 +188,7 @@ impl SteerLimits {
             "command_lead_s",
             self.command_lead_s,
             (0.0..=self.start_delay_s).contains(&self.command_lead_s),
-            "0 s to the start delay",
+            "0 s up to start_delay_s (default 0.5 s)",
         )
     }
 
@@ -520,8 +520,6 @@ pub struct Steer<'r> {
     gains: PreviewGains,
     com_height_m: f64,
     gait: Gait,
-    /// The latest command, limited.
-    wanted: [f64; 3],
     /// The command the footsteps take now.
     in_force: [f64; 3],
     /// Commands taken but not yet in force: from which tick, the command.
@@ -601,7 +599,6 @@ impl<'r> Steer<'r> {
             gains,
             com_height_m: com.z,
             gait,
-            wanted: [0.0; 3],
             in_force: [0.0; 3],
             pending: std::collections::VecDeque::new(),
             k: 0,
@@ -662,9 +659,9 @@ impl<'r> Steer<'r> {
     /// Takes a new command (held until the next): the command as limited, which the caller
     /// reports if it is not what was asked.
     pub fn command(&mut self, command: &VelocityCommand) -> [f64; 3] {
-        self.wanted = self.limits.clamp(command.velocity());
-        self.pending.push_back((self.k + self.timing.lead, self.wanted));
-        self.wanted
+        let limited = self.limits.clamp(command.velocity());
+        self.pending.push_back((self.k + self.timing.lead, limited));
+        limited
     }
 
     /// The command the footsteps take at tick `k` (now or ahead) by what is known now.
@@ -681,7 +678,6 @@ impl<'r> Steer<'r> {
     pub fn at_rest(&self) -> bool {
         self.gait.standing
             && self.gait.start_at.is_none()
-            && self.wanted.iter().all(|c| c.abs() <= STILL)
             && self.in_force.iter().all(|c| c.abs() <= STILL)
             && self.pending.iter().all(|(_, c)| c.iter().all(|v| v.abs() <= STILL))
             && self.gait.settle.is_none_or(|(at, _)| self.k >= at + self.timing.double + self.gains.g_d.len() as u64)
