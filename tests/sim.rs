@@ -115,6 +115,7 @@ fn bad_simulator_flags_are_refused_with_the_field_named() {
     refused(&["walk", "--friction", "0.5"], "--sim");
     refused(&["walk", "--sim", "--sim-step-s", "0.01"], "dt_s = 0.01 is outside its physical range");
     refused(&["walk", "--sim", "--sim-substeps", "0"], "substeps = 0 is outside its physical range");
+    refused(&["walk", "--sim", "--sim-pgs-iterations", "0"], "pgs_iterations = 0 is outside its physical range");
     refused(&["replay", &golden("thesis-example-3.mcap"), "--sim", "--friction", "nan"], "friction");
 }
 

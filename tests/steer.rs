@@ -173,18 +173,22 @@ fn a_square_from_a_command_file_ends_near_its_start_in_the_simulator() {
         t += 6.0;
     }
     list.push(cmd(t, 0.0, 0.0, 0.0));
-    let (out, run) = walk(&dir, "square", &Value::Array(list), &[]);
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let path = hip_path(&out);
-    let (a, b) = (path[0], *path.last().unwrap());
-    let distance = (b.1 - a.1).hypot(b.2 - a.2);
-    let heading = (b.3 - a.3 - std::f64::consts::TAU).to_degrees();
-    assert!((b.3 - a.3).to_degrees() > 300.0, "it went round: {:.0}°", (b.3 - a.3).to_degrees());
-    // The aim is 10 cm and 10° of its start. Open loop, where it ends is as sensitive to the
-    // physics as a 108 s walk's drift is: 5.9 cm and −3.7° in kokone-sim (the arms hung from
-    // mounts), 8.6 cm and −12.4° with the whole robot as one multibody, and 2.2–12.2 cm with
-    // two other mount models tried (measured 2026-12-17). The test holds what all of them keep:
-    // within 15 cm and 15°.
-    assert!(distance < 0.15 && heading.abs() < 15.0, "ends {distance} m and {heading}° from its start");
+    // The aim is 10 cm and 10° of its start. Where a 108 s walk ends is as sensitive to the
+    // physics as its drift is. Open loop: 2.4 cm and −4.8° in kokone-sim; 5.9 cm and −3.7°
+    // before the contact solver's iterations (SimOptions::pgs_iterations), 8.6 cm and −12.4°
+    // with the whole robot as one multibody, 2.2–12.2 cm with two other mount models tried.
+    // Closed loop: 4.8 cm and −2.6°, where one iteration of the solver ended it 51 cm and −33°
+    // off (a 1 ms step with 4 substeps: 6.4 cm and ±5°; MuJoCo in the loop 6.2 cm and −4.6°).
+    // The test holds what all but the one iteration keep: within 15 cm and 15°, both loops.
+    for (name, extra) in [("square-open", &[][..]), ("square-closed", &["--balance"][..])] {
+        let (out, run) = walk(&dir, name, &Value::Array(list.clone()), extra);
+        assert!(run.status.success(), "{name}: {}", String::from_utf8_lossy(&run.stderr));
+        let path = hip_path(&out);
+        let (a, b) = (path[0], *path.last().unwrap());
+        let distance = (b.1 - a.1).hypot(b.2 - a.2);
+        let heading = (b.3 - a.3 - std::f64::consts::TAU).to_degrees();
+        assert!((b.3 - a.3).to_degrees() > 300.0, "{name} went round: {:.0}°", (b.3 - a.3).to_degrees());
+        assert!(distance < 0.15 && heading.abs() < 15.0, "{name} ends {distance} m and {heading}° from its start");
+    }
     std::fs::remove_dir_all(&dir).ok();
 }

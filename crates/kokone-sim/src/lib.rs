@@ -95,6 +95,14 @@ pub struct SimOptions {
     /// Substeps of the solver per step (rapier's `num_solver_iterations`); each recomputes the
     /// multibody's mass matrix, the cost of a step.
     pub substeps: usize,
+    /// Projected Gauss–Seidel iterations of the contact constraints in each substep (rapier's
+    /// `num_internal_pgs_iterations`, whose default is 1). The friction that holds a sole from
+    /// twisting needs several: with 1 the closed-loop 1 m square of BENCHMARKS.md turns 33° short
+    /// over its 108 s, with 8 it ends 2.6° off, as a 1 ms step with 4 substeps does (within its
+    /// run-to-run spread). The iterations cost little: the multibody's mass matrix is built once
+    /// a substep, not once an iteration. Recordings made before the option existed ran with 1.
+    #[serde(default = "one_iteration")]
+    pub pgs_iterations: usize,
     /// The floor's slope, radians: pitch (positive: uphill ahead, along +x) and roll (positive:
     /// rising to the left, +y). Gravity is tilted; the floor stays the world's z = 0.
     #[serde(default, skip_serializing_if = "is_zero_pair")]
@@ -129,6 +137,10 @@ pub struct Push {
     pub force_n: [f64; 2],
     /// How long it lasts, seconds.
     pub duration_s: f64,
+}
+
+fn one_iteration() -> usize {
+    1
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -171,6 +183,7 @@ impl Default for SimOptions {
             dt_s: 0.005,
             settle_s: 2.0,
             substeps: 1,
+            pgs_iterations: 8,
             slope_rad: [0.0, 0.0],
             push: None,
             joint_offset_max_rad: 0.0,
@@ -197,6 +210,7 @@ impl SimOptions {
         check("initial_pitch_rad", self.initial_pitch_rad, -1.0, 1.0)?;
         check("dt_s", self.dt_s, 1e-4, 0.005)?;
         check("substeps", self.substeps as f64, 1.0, 16.0)?;
+        check("pgs_iterations", self.pgs_iterations as f64, 1.0, 64.0)?;
         check("settle_s", self.settle_s, 0.0, 60.0)?;
         check("slope_rad[0] (pitch)", self.slope_rad[0], -0.35, 0.35)?;
         check("slope_rad[1] (roll)", self.slope_rad[1], -0.35, 0.35)?;
@@ -610,6 +624,7 @@ impl Sim {
             parameters: {
                 let mut p = IntegrationParameters { dt: options.dt_s, ..IntegrationParameters::default() };
                 p.num_solver_iterations = options.substeps;
+                p.num_internal_pgs_iterations = options.pgs_iterations;
                 p
             },
             options,

@@ -114,6 +114,10 @@ pub struct SimArgs {
     /// Solver substeps per physics step (default 1).
     #[arg(long, value_name = "N", requires = "sim")]
     pub sim_substeps: Option<usize>,
+    /// The contact solver's Gauss–Seidel iterations per substep (default 8; 1 was rapier's
+    /// default, too few for the friction that keeps a sole from twisting).
+    #[arg(long, value_name = "N", requires = "sim")]
+    pub sim_pgs_iterations: Option<usize>,
     /// The trunk's centre of mass this far off the description's, millimetres along the hip
     /// frame's X, Y and optionally Z (a battery mounted off centre).
     #[arg(long, value_name = "X,Y[,Z]", requires = "sim", allow_hyphen_values = true)]
@@ -153,6 +157,7 @@ impl SimArgs {
             initial_pitch_rad: self.sim_pitch_deg.map_or(d.initial_pitch_rad, f64::to_radians),
             dt_s: self.sim_step_s.unwrap_or(d.dt_s),
             substeps: self.sim_substeps.unwrap_or(d.substeps),
+            pgs_iterations: self.sim_pgs_iterations.unwrap_or(d.pgs_iterations),
             slope_rad: match &self.sim_slope_deg {
                 Some(text) => {
                     let v = numbers("--sim-slope-deg", text, 1, 2, "PITCH[,ROLL] in degrees")?;

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 fn recordings() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../recordings")
+    PathBuf::from(manifest_dir()).join("../../recordings")
 }
 
 /// One golden recording's bytes.
@@ -24,4 +24,10 @@ pub fn goldens() -> Vec<(String, Vec<u8>)> {
     out.sort();
     assert!(out.len() >= 8, "the golden recordings are there");
     out
+}
+
+/// The package's folder, from cargo at run time: a binary built by another checkout sharing the
+/// target folder (whose fingerprints are relative) would otherwise read that checkout's files.
+fn manifest_dir() -> String {
+    std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into())
 }
