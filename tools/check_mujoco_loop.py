@@ -125,8 +125,18 @@ def main():
         tilt = ["--gait", "zmp", "--steps", "2", "--solver", "analytic", "--balance"]
         mj_t, _ = in_mujoco(a.kokone, d, "tilt", tilt, ["--slope-deg", "0,5"], 4.0)
         sim_t = in_kokone_sim(a.kokone, d, "tilt-sim", tilt + ["--sim-slope-deg", "0,5"])
+        # The robot rolls onto the slope from the start: the roll rate rises by 2–3 counts a
+        # reading, so one reading compares the two engines' clocks more than their physics (a
+        # few milliseconds' difference in when the contacts settle is a count or two). The roll
+        # channels (B, accelerometer y; D, gyro x) over the first 0.1 s are compared instead,
+        # each kokone-sim reading against MuJoCo's nearest in time.
         a1, b1 = standing(mj_t), standing(sim_t)
-        check(max(abs(x - y) for x, y in zip(a1, b1)) <= 2, f"on a 5° sideways slope: MuJoCo counts {a1}, kokone-sim {b1}")
+        mj_r = readings(mj_t)
+        roll = [max(abs(c[k] - min(mj_r, key=lambda r: abs(r[0] - t))[1][k]) for k in (1, 3))
+                for t, c in readings(sim_t) if t <= 0.1]
+        check(len(roll) >= 5 and med(roll) <= 1 and max(roll) <= 4,
+              f"on a 5° sideways slope, the roll readings over the first 0.1 s: {med(roll)} counts apart (median), "
+              f"{max(roll)} at most, over {len(roll)} readings; the first: MuJoCo {a1}, kokone-sim {b1}")
         stance = ["--targets", os.path.join(HERE, "..", "recordings", "targets", "stance-10s.json"),
                   "--solver", "analytic", "--balance"]
         mj_s, _ = in_mujoco(a.kokone, d, "stance", stance, ["--slope-deg", "0,5"], 12.0, command="run")
