@@ -101,7 +101,7 @@ fn unreachable_and_invalid_parameters_are_refused() {
 }
 
 fn example_3_json() -> String {
-    std::fs::read_to_string(&format!("{}/../../recordings/targets/thesis-example-3.json", manifest_dir())).unwrap()
+    std::fs::read_to_string(format!("{}/../../recordings/targets/thesis-example-3.json", manifest_dir())).unwrap()
 }
 
 #[test]
@@ -145,7 +145,7 @@ fn malformed_targets_are_refused_naming_the_field() {
 #[test]
 fn the_thesis_targets_files_match_the_schema() {
     let schema: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(&format!("{}/../../schemas/targets.schema.json", manifest_dir())).unwrap(),
+        &std::fs::read_to_string(format!("{}/../../schemas/targets.schema.json", manifest_dir())).unwrap(),
     )
     .unwrap();
     let validator = jsonschema::validator_for(&schema).unwrap();
