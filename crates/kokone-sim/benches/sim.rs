@@ -6,7 +6,8 @@
 //!   serialised as in a session.
 //!
 //! - a walk's recorded bytes through an unrecorded `SimPort` (the physics and the board only,
-//!   as a tuning trial runs it): the recording `KOKONE_SIM_BENCH_RECORDING` names, by default
+//!   as a tuning trial runs it), and the same with one contact iteration a substep (rapier's
+//!   default) instead of the default's 8: the recording `KOKONE_SIM_BENCH_RECORDING` names, by default
 //!   `recordings/sim-walk-zmp.mcap`. `tools/sim_speed.py` gives it the 20-cycle walk and steps
 //!   MuJoCo on the same commands in the same run.
 //!
@@ -54,19 +55,25 @@ fn sim(c: &mut Criterion) {
     {
         println!("{path}: {} frames, {robot_s:.2} s of robot time with the settle", walk.len());
     }
-    group.bench_function("a walk's bytes, unrecorded (the physics and the board)", |b| {
-        b.iter(|| {
-            let mut port = SimPort::new(&robot, &calibration, SimOptions::default())
-                .unwrap_or_else(|e| panic!("{e}"))
-                .unrecorded();
-            for (at, bytes) in &walk {
-                port.wait(at.saturating_sub(port.now()));
-                let _ = port.write_bytes(bytes);
-            }
-            let _ = port.take_records(true);
-            black_box(port.verdict())
-        })
-    });
+    // The same with rapier's default of one contact iteration a substep: what the default's 8
+    // cost (SimOptions::pgs_iterations).
+    for (name, options) in [
+        ("a walk's bytes, unrecorded (the physics and the board)", SimOptions::default()),
+        ("a walk's bytes, unrecorded, 1 contact iteration", SimOptions { pgs_iterations: 1, ..SimOptions::default() }),
+    ] {
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let mut port =
+                    SimPort::new(&robot, &calibration, options).unwrap_or_else(|e| panic!("{e}")).unrecorded();
+                for (at, bytes) in &walk {
+                    port.wait(at.saturating_sub(port.now()));
+                    let _ = port.write_bytes(bytes);
+                }
+                let _ = port.take_records(true);
+                black_box(port.verdict())
+            })
+        });
+    }
     group.finish();
 }
 
