@@ -49,14 +49,19 @@ def parse_flags(flags):
 
 
 def walk(kokone, candidate, has_balance, flags):
-    """The world's walk with these flags: (fell, fell_at_s)."""
+    """The world's walk with these flags: (fell, fell_at_s, why it stopped). A session the guard
+    stopped before its end (a frame beyond a servo's range or rated speed, the balance stage's
+    corrections added) does not stand, as in `kokone trial`: (True, None, the reason)."""
     args = ["--gait", "zmp", "--solver", "analytic", "--params", candidate] + (["--balance"] if has_balance else [])
     for k, v in flags.items():
         args += [k, v]
     r = robustness.run(kokone, args)
     if "error" in r:
+        if "error: stopped;" in r["error"]:
+            reason = r["error"].split("holds everything recorded before: ", 1)[-1]
+            return True, None, reason.split(": the move", 1)[0].strip()
         raise SystemExit(f"world_ablation: `kokone walk {shlex.join(args)} --sim` gave no verdict: {r['error']}")
-    return r["fell"], r["fell_at_s"]
+    return r["fell"], r["fell_at_s"], None
 
 
 def main():
@@ -106,10 +111,10 @@ def main():
     counts = {name: 0 for name in CONDITIONS.values()}
     unexplained = 0
     for index, (w, res) in sorted(by_world.items()):
-        fell, at = res[None]
+        fell, at, stopped = res[None]
         if not fell:
             raise SystemExit(f"world_ablation: world {index} fell in the trial but stands walked again; the walk is not the trial's")
-        saved = [CONDITIONS[k] for k, (f, _) in res.items() if k is not None and not f]
+        saved = [CONDITIONS[k] for k, (f, _, _) in res.items() if k is not None and not f]
         for s in saved:
             counts[s] += 1
         unexplained += not saved
@@ -120,7 +125,8 @@ def main():
             if push
             else "none"
         )
-        rows.append((index, at, push_text, ", ".join(saved) or "none alone (their sum)"))
+        when = f"stopped ({stopped})" if stopped else f"{at:.2f} s"
+        rows.append((index, when, push_text, ", ".join(saved) or "none alone (their sum)"))
 
     stood = trial["score"]["stood"]
     if a.markdown:
@@ -128,7 +134,7 @@ def main():
         print("| world | falls at | push | stands without |")
         print("|---:|---:|---|---|")
         for index, at, push_text, saved in rows:
-            print(f"| {index} | {at:.2f} s | {push_text} | {saved} |")
+            print(f"| {index} | {at} | {push_text} | {saved} |")
         print()
         print("| condition | falls it saves |")
         print("|---|---:|")
@@ -138,7 +144,7 @@ def main():
     else:
         print(f"{stood} of {len(trial['worlds'])} worlds stand (seed {a.seed})")
         for index, at, push_text, saved in rows:
-            print(f"world {index}: falls at {at:.2f} s (push {push_text}); stands without: {saved}")
+            print(f"world {index}: falls at {at} (push {push_text}); stands without: {saved}")
         print("falls saved by taking out: " + ", ".join(f"{n} {c}" for c, n in counts.items()) + f"; none alone: {unexplained}")
 
 
