@@ -96,11 +96,11 @@ pub struct SimOptions {
     /// multibody's mass matrix, the cost of a step.
     pub substeps: usize,
     /// Projected Gauss–Seidel iterations of the contact constraints in each substep (rapier's
-    /// `num_internal_pgs_iterations`, whose default is 1). The friction that holds a sole from
-    /// twisting needs several: with 1 the closed-loop 1 m square of BENCHMARKS.md turns 33° short
-    /// over its 108 s, with 8 it ends 2.6° off, as a 1 ms step with 4 substeps does (within its
-    /// run-to-run spread). The iterations cost little: the multibody's mass matrix is built once
-    /// a substep, not once an iteration. Recordings made before the option existed ran with 1.
+    /// `num_internal_pgs_iterations`, whose default is 1). The contacts' friction needs several:
+    /// with 1 the closed-loop 1 m square of BENCHMARKS.md ends 33° short of its heading after
+    /// 108 s, with 8 it ends 2.6° off, within what a 1 ms step with 4 substeps (±5°) and MuJoCo
+    /// (−4.6°) give. The iterations cost little: the multibody's mass matrix is built once a
+    /// substep, not once an iteration. Recordings made before the option existed ran with 1.
     #[serde(default = "one_iteration")]
     pub pgs_iterations: usize,
     /// The floor's slope, radians: pitch (positive: uphill ahead, along +x) and roll (positive:
