@@ -179,7 +179,8 @@ fn a_square_from_a_command_file_ends_near_its_start_in_the_simulator() {
     // with the whole robot as one multibody, 2.2–12.2 cm with two other mount models tried.
     // Closed loop: 4.8 cm and −2.6°, where one iteration of the solver ended it 51 cm and −33°
     // off (a 1 ms step with 4 substeps: 6.4 cm and ±5°; MuJoCo in the loop 6.2 cm and −4.6°).
-    // The test holds what all but the one iteration keep: within 15 cm and 15°, both loops.
+    // The test holds what 4 iterations and more keep (1 and 2 do not): within 15 cm and 15°,
+    // both loops.
     for (name, extra) in [("square-open", &[][..]), ("square-closed", &["--balance"][..])] {
         let (out, run) = walk(&dir, name, &Value::Array(list.clone()), extra);
         assert!(run.status.success(), "{name}: {}", String::from_utf8_lossy(&run.stderr));
