@@ -4,7 +4,7 @@ use serde_json::Value;
 
 mod common;
 
-use common::{json_ok, kokone, manifest_dir, refused};
+use common::{json_ok, kokone, refused};
 
 #[test]
 fn fk_reproduces_the_thesis_example_3_in_world_and_thesis_matrices() {
@@ -156,7 +156,7 @@ fn urdf_names_match_the_tf_frames_and_joint_states() {
 #[test]
 fn plot_writes_three_svg_pictures() {
     let dir = std::env::temp_dir().join(format!("kokone-plot-{}", std::process::id()));
-    let golden = &format!("{}/../../recordings/walk-ga-seed1.mcap", manifest_dir());
+    let golden = "../../recordings/walk-ga-seed1.mcap";
     let out = kokone(&["plot", golden, "--out", dir.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     for name in ["footprints.svg", "ga-convergence.svg", "joint-angles.svg"] {
@@ -172,7 +172,7 @@ fn plot_writes_three_svg_pictures() {
 #[test]
 fn plot_draws_a_dynamic_walks_zmp_and_centre_of_mass() {
     let dir = std::env::temp_dir().join(format!("kokone-plot-zmp-{}", std::process::id()));
-    let golden = &format!("{}/../../recordings/walk-zmp.mcap", manifest_dir());
+    let golden = "../../recordings/walk-zmp.mcap";
     let out = kokone(&["plot", golden, "--out", dir.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let svg = std::fs::read_to_string(dir.join("zmp.svg")).unwrap();
@@ -188,7 +188,7 @@ fn plot_draws_a_dynamic_walks_zmp_and_centre_of_mass() {
     std::fs::remove_dir_all(&dir).ok();
     // A static walk has no ZMP picture.
     let dir = std::env::temp_dir().join(format!("kokone-plot-static-{}", std::process::id()));
-    let golden = &format!("{}/../../recordings/walk-analytic.mcap", manifest_dir());
+    let golden = "../../recordings/walk-analytic.mcap";
     assert!(kokone(&["plot", golden, "--out", dir.to_str().unwrap()]).status.success());
     assert!(!dir.join("zmp.svg").exists());
     std::fs::remove_dir_all(&dir).ok();
@@ -198,7 +198,7 @@ fn plot_draws_a_dynamic_walks_zmp_and_centre_of_mass() {
 fn export_rerun_and_walk_rrd_write_rrd_files() {
     let dir = std::env::temp_dir().join(format!("kokone-rrd-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let golden = &format!("{}/../../recordings/walk-analytic.mcap", manifest_dir());
+    let golden = "../../recordings/walk-analytic.mcap";
     let rrd = dir.join("walk.rrd");
     let out = kokone(&["export", "rerun", golden, rrd.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -54,7 +54,7 @@ const GOLDEN: &[(&str, &[&str], i32)] = &[
 ];
 
 fn recordings() -> PathBuf {
-    Path::new(&manifest_dir()).join("../../recordings")
+    PathBuf::from("../../recordings")
 }
 
 fn kokone(args: &[String]) -> std::process::Output {
@@ -120,10 +120,4 @@ fn golden_recordings_stay_small() {
         let limit = if balanced { 2 } else { 1 } * 1024 * 1024;
         assert!(len > 0 && len < limit, "{name}: {len} bytes");
     }
-}
-
-/// The package's folder, from cargo at run time: a binary built by another checkout sharing the
-/// target folder (whose fingerprints are relative) would otherwise read that checkout's files.
-fn manifest_dir() -> String {
-    std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into())
 }

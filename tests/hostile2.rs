@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{golden, inspect, manifest_dir, scratch};
+use common::{golden, inspect, scratch};
 use serde_json::Value;
 
 fn s(p: &Path) -> String {
@@ -351,7 +351,7 @@ fn the_simulator_refuses_a_servo_it_cannot_step_and_says_a_blow_up() {
 
 /// The Python `mcap` writer's files (tests/data, made by tools/foreign_mcap.py).
 fn foreign(name: &str) -> String {
-    PathBuf::from(manifest_dir()).join("../../tests/data").join(name).to_string_lossy().into_owned()
+    PathBuf::from("../../tests/data").join(name).to_string_lossy().into_owned()
 }
 
 #[test]

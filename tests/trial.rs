@@ -6,7 +6,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{kokone, manifest_dir, refused, scratch};
+use common::{kokone, refused, scratch};
 use kokone_log::Topic;
 
 fn s(p: &Path) -> String {
@@ -159,7 +159,7 @@ fn a_study_is_recorded_resumes_after_a_cut_and_gives_its_best_to_walk() {
 #[test]
 fn the_shipped_walk_files_stand_in_the_nominal_world() {
     let dir = scratch("shipped-walks");
-    let root = Path::new(&manifest_dir()).join("../..");
+    let root = Path::new("../..");
     let default_out = dir.join("default.mcap");
     let run = kokone(&["walk", "--gait", "zmp", "--solver", "analytic", "--out", &s(&default_out)]);
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));

@@ -58,8 +58,7 @@ def walk(kokone, candidate, has_balance, flags):
     r = robustness.run(kokone, args)
     if "error" in r:
         if "error: stopped;" in r["error"]:
-            reason = r["error"].split("holds everything recorded before: ", 1)[-1]
-            return True, None, reason.split(": the move", 1)[0].strip()
+            return True, None, r["error"].split("holds everything recorded before: ", 1)[-1].strip()
         raise SystemExit(f"world_ablation: `kokone walk {shlex.join(args)} --sim` gave no verdict: {r['error']}")
     return r["fell"], r["fell_at_s"], None
 

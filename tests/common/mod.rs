@@ -11,7 +11,7 @@ pub fn kokone(args: &[&str]) -> Output {
 
 /// A golden recording's path.
 pub fn golden(name: &str) -> String {
-    PathBuf::from(manifest_dir()).join("../../recordings").join(name).to_string_lossy().into_owned()
+    PathBuf::from("../../recordings").join(name).to_string_lossy().into_owned()
 }
 
 /// A fresh scratch folder for one test.
@@ -54,10 +54,4 @@ pub fn refused(args: &[&str], needle: &str) {
     assert!(stderr.contains(needle), "stderr {stderr:?} should contain {needle:?}");
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert_eq!(stderr.lines().filter(|l| l.contains("error")).count(), 1, "one error line: {stderr:?}");
-}
-
-/// The package's folder, from cargo at run time: a binary built by another checkout sharing the
-/// target folder (whose fingerprints are relative) would otherwise read that checkout's files.
-pub fn manifest_dir() -> String {
-    std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into())
 }

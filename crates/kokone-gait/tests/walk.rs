@@ -101,7 +101,7 @@ fn unreachable_and_invalid_parameters_are_refused() {
 }
 
 fn example_3_json() -> String {
-    std::fs::read_to_string(format!("{}/../../recordings/targets/thesis-example-3.json", manifest_dir())).unwrap()
+    std::fs::read_to_string("../../recordings/targets/thesis-example-3.json").unwrap()
 }
 
 #[test]
@@ -144,13 +144,11 @@ fn malformed_targets_are_refused_naming_the_field() {
 
 #[test]
 fn the_thesis_targets_files_match_the_schema() {
-    let schema: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(format!("{}/../../schemas/targets.schema.json", manifest_dir())).unwrap(),
-    )
-    .unwrap();
+    let schema: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string("../../schemas/targets.schema.json").unwrap()).unwrap();
     let validator = jsonschema::validator_for(&schema).unwrap();
     for name in ["thesis-example-3", "thesis-example-4"] {
-        let path = format!("{}/../../recordings/targets/{name}.json", manifest_dir());
+        let path = format!("../../recordings/targets/{name}.json");
         let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
         let errors: Vec<String> = validator.iter_errors(&value).map(|e| e.to_string()).collect();
         assert!(errors.is_empty(), "{name}: {errors:?}");
@@ -223,10 +221,4 @@ fn the_walk_keeps_clearance_between_keyframes() {
     // Already while it moves inwards, lifted: seen from above the soles overlap (the standing
     // foot's ankle stands far higher than a 1 cm lift).
     assert_eq!(crossing.min_gap_pose, 3, "{crossing:?}");
-}
-
-/// The package's folder, from cargo at run time: a binary built by another checkout sharing the
-/// target folder (whose fingerprints are relative) would otherwise read that checkout's files.
-fn manifest_dir() -> String {
-    std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into())
 }

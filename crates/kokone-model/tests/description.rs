@@ -5,7 +5,7 @@ use kokone_model::{Robot, RobotDescription};
 use serde_json::{Value, json};
 
 fn schema() -> jsonschema::Validator {
-    let path = &format!("{}/../../schemas/robot-description.schema.json", manifest_dir());
+    let path = "../../schemas/robot-description.schema.json";
     let schema: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     jsonschema::validator_for(&schema).unwrap()
 }
@@ -164,10 +164,4 @@ fn a_user_robot_loads_and_its_geometry_is_used() {
     }
     let robot = Robot::from_json_str(&serde_json::to_string(&value).unwrap()).unwrap();
     assert!((robot.neutral_hip_height_m() - (0.218 + 0.019)).abs() < 1e-12);
-}
-
-/// The package's folder, from cargo at run time: a binary built by another checkout sharing the
-/// target folder (whose fingerprints are relative) would otherwise read that checkout's files.
-fn manifest_dir() -> String {
-    std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into())
 }

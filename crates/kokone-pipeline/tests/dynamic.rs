@@ -43,7 +43,7 @@ fn recorded() -> (Robot, ZmpWalk, Recording) {
 #[test]
 fn the_dynamic_channels_validate_against_their_schemas_in_schemas() {
     let (_, _, rec) = recorded();
-    let root = std::path::Path::new(&manifest_dir()).join("../../schemas");
+    let root = std::path::Path::new("../../schemas");
     for topic in Topic::DYNAMIC {
         let text = std::fs::read_to_string(root.join(topic.schema_file())).unwrap();
         assert_eq!(text, topic.schema_text(), "{}: the recording embeds the file in schemas/", topic.name());
@@ -124,10 +124,4 @@ fn a_recording_gives_back_the_dynamic_walk_it_was_made_from() {
     let (robot, walk, rec) = recorded();
     let back = kokone_pipeline::replay::dynamic_walk_from(&rec).unwrap().unwrap();
     assert_eq!(back, DynamicWalk::new(&robot, &walk, &params()));
-}
-
-/// The package's folder, from cargo at run time: a binary built by another checkout sharing the
-/// target folder (whose fingerprints are relative) would otherwise read that checkout's files.
-fn manifest_dir() -> String {
-    std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into())
 }

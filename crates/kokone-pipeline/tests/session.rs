@@ -71,7 +71,7 @@ fn small_ga() -> Solver {
 fn every_message_validates_against_its_schema_in_schemas() {
     let (rec, _) = walk_recording(small_ga());
     assert!(rec.complete);
-    let root = std::path::Path::new(&manifest_dir()).join("../../schemas");
+    let root = std::path::Path::new("../../schemas");
     let mut validators = BTreeMap::new();
     for topic in Topic::ALL {
         let text = std::fs::read_to_string(root.join(topic.schema_file())).unwrap();
@@ -271,10 +271,4 @@ fn eased_moves_follow_the_single_move_line_and_start_and_stop_slowly() {
     assert!(pose1.iter().all(|c| c.time_ms == 100));
     let times: Vec<u64> = commands.iter().filter(|(_, c)| c.pose_index == 1).map(|(t, _)| *t).collect();
     assert!(times.windows(2).all(|w| w[1] - w[0] == 100_000_000), "{times:?}");
-}
-
-/// The package's folder, from cargo at run time: a binary built by another checkout sharing the
-/// target folder (whose fingerprints are relative) would otherwise read that checkout's files.
-fn manifest_dir() -> String {
-    std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into())
 }

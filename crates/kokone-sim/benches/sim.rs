@@ -32,7 +32,7 @@ fn sim(c: &mut Criterion) {
             black_box(hold(&mut sim, 10.0))
         })
     });
-    let golden = sends(&format!("{}/../../recordings/walk-analytic.mcap", manifest_dir()));
+    let golden = sends("../../recordings/walk-analytic.mcap");
     let calibration = Calibration::kokone(robot.description()).unwrap_or_else(|e| panic!("{e}"));
     group.bench_function("the golden two-cycle walk's bytes, 22 s of robot time", |b| {
         b.iter(|| {
@@ -48,7 +48,7 @@ fn sim(c: &mut Criterion) {
         })
     });
     let path = std::env::var("KOKONE_SIM_BENCH_RECORDING")
-        .unwrap_or_else(|_| format!("{}/../../recordings/sim-walk-zmp.mcap", manifest_dir()));
+        .unwrap_or_else(|_| "../../recordings/sim-walk-zmp.mcap".to_string());
     let walk = sends(&path);
     let robot_s = walk.last().map_or(0.0, |(at, _)| at.as_secs_f64()) + SimOptions::default().settle_s;
     #[allow(clippy::print_stdout, reason = "the bench says which walk it steps and how long it is")]
@@ -91,9 +91,3 @@ fn sends(path: &str) -> Vec<(Duration, Vec<u8>)> {
 
 criterion_group!(benches, sim);
 criterion_main!(benches);
-
-/// The package's folder, from cargo at run time: a binary built by another checkout sharing the
-/// target folder (whose fingerprints are relative) would otherwise read that checkout's files.
-fn manifest_dir() -> String {
-    std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into())
-}

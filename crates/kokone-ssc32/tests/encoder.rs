@@ -13,7 +13,7 @@ fn kokone() -> (RobotDescription, Calibration) {
 
 /// Compares `actual` with the golden file; `UPDATE_GOLDEN=1` rewrites it.
 fn golden(name: &str, actual: &str) {
-    let path = std::path::Path::new(&manifest_dir()).join("tests/golden").join(name);
+    let path = std::path::Path::new("tests/golden").join(name);
     if std::env::var_os("UPDATE_GOLDEN").is_some() {
         std::fs::write(&path, actual).unwrap();
         return;
@@ -199,7 +199,7 @@ fn calibration_json_errors_name_the_field() {
 
 #[test]
 fn built_in_calibration_matches_its_schema() {
-    let path = &format!("{}/../../schemas/calibration.schema.json", manifest_dir());
+    let path = "../../schemas/calibration.schema.json";
     let schema: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let validator = jsonschema::validator_for(&schema).unwrap();
     let value: serde_json::Value = serde_json::from_str(KOKONE_CALIBRATION_JSON).unwrap();
@@ -269,10 +269,4 @@ mod property {
             }
         }
     }
-}
-
-/// The package's folder, from cargo at run time: a binary built by another checkout sharing the
-/// target folder (whose fingerprints are relative) would otherwise read that checkout's files.
-fn manifest_dir() -> String {
-    std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into())
 }

@@ -143,7 +143,7 @@ fn a_walk_the_planner_refuses_scores_below_every_fall_and_nonsense_is_an_error()
 }
 
 fn validator(name: &str) -> jsonschema::Validator {
-    let path = format!("{}/../../schemas/{name}", manifest_dir());
+    let path = format!("../../schemas/{name}");
     let schema: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     jsonschema::validator_for(&schema).unwrap()
 }
@@ -264,7 +264,7 @@ fn a_bad_study_is_refused_before_any_trial() {
 
 #[test]
 fn the_shipped_search_space_is_the_default_one() {
-    let path = &format!("{}/../../tools/tune-space.json", manifest_dir());
+    let path = "../../tools/tune-space.json";
     let shipped: kokone_tune::Space = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     assert_eq!(
         shipped,
@@ -304,10 +304,4 @@ fn more_worlds_or_threads_than_a_trial_holds_are_refused_before_any_is_drawn() {
     s.base.balance = None;
     let e = s.validate().unwrap_err().to_string();
     assert!(e.contains("balance.rate_gain_s[0]") && e.contains("needs a \"balance\""), "{e}");
-}
-
-/// The package's folder, from cargo at run time: a binary built by another checkout sharing the
-/// target folder (whose fingerprints are relative) would otherwise read that checkout's files.
-fn manifest_dir() -> String {
-    std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into())
 }

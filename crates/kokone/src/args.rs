@@ -114,8 +114,8 @@ pub struct SimArgs {
     /// Solver substeps per physics step (default 1).
     #[arg(long, value_name = "N", requires = "sim")]
     pub sim_substeps: Option<usize>,
-    /// The contact solver's Gauss–Seidel iterations per substep (default 8; 1 was rapier's
-    /// default, too few for the friction that keeps a sole from twisting).
+    /// The contact solver's Gauss–Seidel iterations per substep (default 8; with rapier's default
+    /// of 1 a long closed-loop walk lost its heading).
     #[arg(long, value_name = "N", requires = "sim")]
     pub sim_pgs_iterations: Option<usize>,
     /// The trunk's centre of mass this far off the description's, millimetres along the hip

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 fn recordings() -> PathBuf {
-    PathBuf::from(manifest_dir()).join("../../recordings")
+    PathBuf::from("../../recordings")
 }
 
 /// One golden recording's bytes.
@@ -24,10 +24,4 @@ pub fn goldens() -> Vec<(String, Vec<u8>)> {
     out.sort();
     assert!(out.len() >= 8, "the golden recordings are there");
     out
-}
-
-/// The package's folder, from cargo at run time: a binary built by another checkout sharing the
-/// target folder (whose fingerprints are relative) would otherwise read that checkout's files.
-fn manifest_dir() -> String {
-    std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into())
 }
