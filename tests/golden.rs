@@ -2,7 +2,7 @@
 //! equal the golden one (`kokone diff`, floats within 1e-9). `UPDATE_GOLDEN=1 cargo test`
 //! rewrites them; nothing else does.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
 /// (golden file, the `kokone` arguments that make it, without `--out`, and its exit code).
